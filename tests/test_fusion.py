@@ -237,6 +237,42 @@ def test_gate_rejects_a_50_sigma_outlier_and_resets_after_repeated_rejections(tr
     assert reasons == ["gated", "gated", "gated", "gated", "reset", "accepted"]
 
 
+def shifted(m: Measurement, north_m: float, east_m: float) -> Measurement:
+    """A vision fix moved by (north, east) metres."""
+    lat, lon, _ = offset_geodetic(float(m.value[0]), float(m.value[1]), 400.0, np.array([north_m, east_m, 0.0]))
+    return replace(m, value=np.array([lat, lon]))
+
+
+def vision_reasons(truth: Trajectory, offsets: Sequence[tuple[float, float]], t0: float = 80.0) -> list[str]:
+    """INS + baro + 2 Hz vision (5 m); the fixes from ``t0`` on moved by ``offsets`` in turn (then clean)."""
+    fixes = vision(truth, 10, 0.0)
+    first = next(i for i, m in enumerate(fixes) if m.t_capture_s >= t0)
+    for j, (dn, de) in enumerate(offsets):
+        fixes[first + j] = shifted(fixes[first + j], dn, de)
+    sol = run_filter(
+        ins(truth, "industrial", 10), [*baro_measurements(simulate_baro(truth, seed=10)), *fixes], truth.at(0.0)
+    )
+    return [u.reason for u in sol.updates if u.kind == "vision" and u.t_capture_s >= t0][: len(offsets)]
+
+
+def test_vision_reacquires_only_after_three_mutually_consistent_rejected_fixes(truth: Trajectory) -> None:
+    """A persistent 60 m offset (as a diverged filter would see the truth): gated twice, the third
+    consistent fix is applied, the next ones pass the gate. Offsets that disagree restart the chain:
+    a, a, then b from there on reacquires on the third b."""
+    a, b = (60.0, 0.0), (0.0, 60.0)
+    assert vision_reasons(truth, [a] * 6) == ["gated", "gated", "reacquired", "accepted", "accepted", "accepted"]
+    assert vision_reasons(truth, [a, a] + [b] * 5) == ["gated"] * 4 + ["reacquired", "accepted", "accepted"]
+
+
+def test_inconsistent_wrong_vision_fixes_never_capture_the_filter(truth: Trajectory) -> None:
+    """Ten wrong fixes 60 m off in scattered directions (each pair > 9.21 apart in Mahalanobis terms):
+    every one is gated, none resets the filter, which the old count rule (reset on the 5th) did."""
+    angles = np.radians(np.arange(10) * 137.5)
+    offsets = [(60.0 * math.cos(a), 60.0 * math.sin(a)) for a in angles]
+    reasons = vision_reasons(truth, [*offsets, (0.0, 0.0)])
+    assert reasons == ["gated"] * 10 + ["accepted"]
+
+
 # ------------------------------------------------------------------ latency
 
 
@@ -311,16 +347,23 @@ def test_no_spoofing_flag_on_nominal_gnss(nominal: NavSolution) -> None:
 # ------------------------------------------------------------------ configurations and API
 
 
-def test_baro_is_the_fallback_height_source(truth: Trajectory) -> None:
-    """INS + baro holds the height; with GNSS present the baro readings are logged unused."""
+def test_baro_bias_is_a_state_and_baro_is_used_beside_gnss(truth: Trajectory) -> None:
+    """INS + baro holds the height; with GNSS the baro readings are applied too, each source with its own
+    error model (the baro bias a Gauss-Markov state), and the vertical error stays within its sigma."""
     imu = ins(truth, "industrial", 8)
     baro = simulate_baro(truth, seed=8)
     alone = run_filter(imu, baro_measurements(baro), truth.at(0.0))
     e = navigation_error(alone, truth)
     assert np.abs(e[:, 2]).max() < 4.0 * baro.total_sigma_m
-    assert all(u.reason == "accepted" for u in alone.updates[10:])
+    assert np.mean([u.accepted for u in alone.updates]) > 0.97  # the 99 % gate: about 1 % gated
+    assert 0.8 < np.mean([u.nis for u in alone.updates]) < 1.2  # 1 dof, 4600 readings
     both = run_filter(imu, [*gnss(truth, 8), *baro_measurements(baro)], truth.at(0.0))
-    assert {u.reason for u in both.updates if u.kind == "baro" and u.t_capture_s > 1.0} == {"unused"}
+    baro_log = [u for u in both.updates if u.kind == "baro"]
+    assert np.mean([u.accepted for u in baro_log]) > 0.97
+    assert 0.5 < np.mean([u.nis for u in baro_log]) < 1.5  # 1 dof
+    e, sig = navigation_error(both, truth), sigmas(both)
+    assert np.mean(np.abs(e[:, 2]) > 3.0 * sig[:, 2]) < 0.01
+    assert sig[-1, 2] < sigmas(alone)[-1, 2]  # GNSS calibrates the baro bias: better than either alone
 
 
 def test_streaming_estimate_between_epochs(truth: Trajectory) -> None:

@@ -1,4 +1,4 @@
-"""GNSS receiver: WLS fixes against their covariance, outages, spoofing drag, phases, determinism."""
+"""GNSS receiver: WLS fixes against their covariance, Doppler velocity, outages, spoofing drag, phases, determinism."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ from harness.sensors.gnss import (
 )
 from harness.sensors.gnss.almanac import geodetic_to_ecef, ned_rotation
 from harness.sensors.gnss.interference import spoof_offset_ned_m
+from harness.sensors.gnss.receiver import range_rate_sigma_mps
 
 LAT0_DEG, LON0_DEG = -23.2, -45.9
 EARTH_R_M = 6378137.0
@@ -78,13 +79,58 @@ def test_fix_errors_match_the_wls_covariance() -> None:
 
 
 def test_epochs_fall_at_the_configured_rate_with_nominal_tracking() -> None:
+    """The Doppler velocity fix matches its covariance (white: every epoch is an independent draw)."""
     flight = level_flight(20.0)
     epochs = simulate_receiver(flight, ReceiverConfig(rate_hz=5.0), 1, **DAY)
     assert len(epochs) == 101
     assert np.allclose(np.diff(_column(epochs, "t_s")), 0.2)
     assert all(e.valid and e.phase == "nominal" and all(e.tracked) and e.n_tracked == len(e.prns) for e in epochs)
     vel_err = np.array([e.v_ned_mps for e in epochs]) - np.array([0.0, 45.0, 0.0])
-    assert np.std(vel_err) == pytest.approx(ReceiverConfig().velocity_sigma_mps, rel=0.2)
+    nees = [err @ np.linalg.solve(e.cov_vel_ned_m2, err) for err, e in zip(vel_err, epochs, strict=True)]
+    lo, hi = stats.chi2.ppf([0.005, 0.995], 3 * len(epochs)) / len(epochs)
+    assert lo < np.mean(nees) < hi
+    assert 0.02 < np.sqrt(epochs[0].cov_vel_ned_m2[0, 0]) < 0.1  # m/s: about 0.05 m/s per link at 45 dB-Hz
+
+
+def test_fix_error_splits_into_white_tracking_and_correlated_terms() -> None:
+    """cov = white + G^T G, one Gauss-Markov term per tracked link and budget term; when a link leaves
+    the solution its terms leave too and the gains of the others change (the geometry did)."""
+    flight = level_flight(30.0)
+    epochs = simulate_receiver(flight, ReceiverConfig(), 2, outages=[OutageWindow(10.0, 11.0)], **DAY)
+    config = ReceiverConfig()
+    for e in epochs:
+        if not e.valid:
+            assert e.error_keys == () and e.error_gain_ned_m.shape == (0, 3)
+            assert np.all(np.isnan(e.cov_white_ned_m2)) and np.all(np.isnan(e.cov_vel_ned_m2))
+            continue
+        g = e.error_gain_ned_m
+        np.testing.assert_allclose(e.cov_white_ned_m2 + g.T @ g, e.cov_ned_m2, rtol=1e-9, atol=1e-12)
+        assert len(e.error_keys) == 3 * e.n_tracked == len(e.error_tau_s)
+        taus = dict(zip(e.error_keys, e.error_tau_s, strict=True))
+        tracked = [p for p, t in zip(e.prns, e.tracked, strict=True) if t]
+        assert taus[f"gnss.multipath.prn{tracked[0]:02d}"] == config.multipath_tau_s
+        assert taus[f"gnss.iono.prn{tracked[0]:02d}"] == config.iono_tau_s
+        assert np.trace(e.cov_white_ned_m2) < 0.3 * np.trace(e.cov_ned_m2)  # the budget dominates by day
+    a = epochs[0]
+    fewer = simulate_receiver(flight, ReceiverConfig(mask_rad=math.radians(15.0)), 2, **DAY)[0]
+    assert fewer.valid and fewer.n_tracked < a.n_tracked
+    shared = [k for k in fewer.error_keys if k in a.error_keys]
+    assert shared
+    i, j = fewer.error_keys.index(shared[0]), a.error_keys.index(shared[0])
+    assert np.linalg.norm(fewer.error_gain_ned_m[i] - a.error_gain_ned_m[j]) > 0.05
+
+
+def test_doppler_jitter_grows_with_scintillation_and_falls_with_cn0() -> None:
+    """0.048 m/s at 45 dB-Hz (FLL, 2 Hz, 10 ms), monotone in S4 and C/N0, loss of lock at S4 >= 0.707."""
+    config = ReceiverConfig()
+    cn0 = np.array([30.0, 35.0, 40.0, 45.0])
+    by_cn0 = range_rate_sigma_mps(cn0, np.zeros(4), config)
+    assert by_cn0[-1] == pytest.approx(0.048, abs=0.002)
+    assert np.all(np.diff(by_cn0) < 0.0)
+    s4 = np.array([0.0, 0.2, 0.4, 0.6, 0.7])
+    by_s4 = range_rate_sigma_mps(np.full(5, 40.0), s4, config)
+    assert np.all(np.diff(by_s4) > 0.0)
+    assert np.isinf(range_rate_sigma_mps(np.array([45.0]), np.array([0.707]), config)[0])
 
 
 def test_outage_windows_invalidate_exactly_the_epochs_inside() -> None:
@@ -102,6 +148,7 @@ def test_outage_windows_invalidate_exactly_the_epochs_inside() -> None:
         if out:
             assert e.n_tracked == 0 and not any(e.tracked) and math.isnan(e.lat_rad)
             assert np.all(np.isnan(e.v_ned_mps)) and np.all(np.isnan(e.cov_ned_m2))
+            assert np.all(np.isnan(e.cov_vel_ned_m2))
 
 
 def test_no_fix_below_four_satellites_or_above_the_pdop_limit() -> None:
@@ -135,7 +182,9 @@ def test_spoofer_drags_fix_velocity_and_clock_consistently() -> None:
     ramp = C_MPS * spoofer.clock_ramp_s_per_s * np.maximum(t - 60.0, 0.0)
     assert np.max(np.abs(clock - ramp)) < 0.01 and ramp[-1] > 2000.0
     dv = np.array([b.v_ned_mps - a.v_ned_mps for a, b in zip(clean, spoofed, strict=True)])
-    assert np.allclose(dv[-1], 2.0 * np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0)), 0.0]))
+    # the Doppler fix is rotated to NED at each fix, 0.4 km apart at the end (6e-5 rad): its noise turns by ~1e-5 m/s
+    drag_v = 2.0 * np.array([math.cos(math.radians(30.0)), math.sin(math.radians(30.0)), 0.0])
+    np.testing.assert_allclose(dv[-1], drag_v, rtol=0, atol=1e-4)
 
 
 def test_spoofed_signals_arrive_stronger() -> None:
@@ -189,6 +238,7 @@ def test_jamming_and_evening_ionosphere_inflate_the_covariance() -> None:
     assert jammed.phase == "jamming" and jammed.valid
     assert np.trace(jammed.cov_ned_m2) > 1.05 * np.trace(day.cov_ned_m2)
     assert np.trace(evening.cov_ned_m2) > 3.0 * np.trace(day.cov_ned_m2)
+    assert np.trace(jammed.cov_vel_ned_m2) > 1.5 * np.trace(day.cov_vel_ned_m2)  # Doppler degrades with C/N0
 
 
 def test_same_seed_same_epochs_different_seed_different_noise() -> None:

@@ -1,6 +1,7 @@
-"""Navigation filter: strapdown INS with a 15-state error-state EKF (see :mod:`harness.fusion.ekf`)."""
+"""Navigation filter: strapdown INS with an error-state EKF (see :mod:`harness.fusion.ekf`)."""
 
 from harness.fusion.ekf import (
+    ErrorTerm,
     Estimate,
     FilterConfig,
     Kind,
@@ -16,6 +17,7 @@ from harness.fusion.ekf import (
 )
 
 __all__ = [
+    "ErrorTerm",
     "Estimate",
     "FilterConfig",
     "Kind",

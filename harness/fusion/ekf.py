@@ -1,4 +1,4 @@
-"""15-state error-state EKF: strapdown INS aided by GNSS, barometer and visual fixes.
+"""Error-state EKF: strapdown INS aided by GNSS, barometer and visual fixes.
 
 Nominal state: geodetic WGS-84 position (lat, lon, ellipsoidal height), NED velocity, body->NED
 attitude, accelerometer and gyro biases (body axes), propagated by :mod:`.strapdown` once per
@@ -13,7 +13,11 @@ gyro bias (rad/s). Error dynamics (local-navigation frame, as in Groves ch. 14):
     dth' = -[w_in x] dtheta - C dbg - d(w_en)/dv dv
     dba' = w_a,  dbg' = w_g      (random walks)
 
-discretised per epoch as ``Phi = I + F T + (F T)^2 / 2``, ``Q_d = Q T``. Q holds the grade's
+discretised per epoch as ``Phi = I + F T + (F T)^2 / 2``, ``Q_d = Q T``. After these 15
+navigation states come the *error states* of the measurements' correlated errors (one
+unit-variance Gauss-Markov state per :class:`~harness.fusion.measurement.ErrorTerm` key, created
+on first use and dropped when long unused; see :mod:`.error_states`): a GNSS receiver's
+per-link ionosphere, troposphere/clock/ephemeris and multipath errors, the barometer's bias. Q holds the grade's
 white noise (VRW, ARW) and bias random walks of density ``2 sigma^2 / tau + K^2`` (the short-term
 growth of the Gauss-Markov instability plus the bias random walk: the filter never pulls a bias
 estimate back to zero, which suits the constant turn-on part). Scale factors and misalignments
@@ -21,15 +25,16 @@ are not states: each epoch adds ``sigma_g^2 * |dtheta| * 1 rad`` to the attitude
 the grade's gyro scale-factor/misalignment error), as if that error were correlated over one
 radian of rotation; turns then widen the attitude uncertainty as they really do.
 
-Updates (the measurement's own covariance, Joseph form, NIS logged, chi-square gate at
-``gate_probability``: 6.635 / 9.210 / 11.345 for 1 / 2 / 3 dof at 99 %):
+Updates (the measurement's white covariance plus its error terms through their states, Joseph
+form, NIS logged, chi-square gate at ``gate_probability``: 6.635 / 9.210 / 11.345 for 1 / 2 / 3
+dof at 99 %):
 
-* ``gnss``: 3-D position, value (lat_rad, lon_rad, h_m), covariance NED m^2;
-* ``gnss_vel``: NED velocity (m/s), covariance (m/s)^2;
-* ``baro``: height above the ellipsoid (m), covariance (1, 1) m^2. The baro bias is not a state
-  and its error is treated as white, so baro and GNSS heights would fight and the vertical
-  covariance would become optimistic: by default baro is only the fallback height source, used
-  when no GNSS position has been applied for ``baro_fallback_s`` (outages, spoofing, INS + baro);
+* ``gnss``: 3-D position, value (lat_rad, lon_rad, h_m), covariance NED m^2; the receiver's
+  correlated errors as error terms (NED gains per link and budget term), so 5 Hz fixes are not
+  taken as independent and a link entering or leaving the solution moves the fix as predicted;
+* ``gnss_vel``: NED velocity (m/s), covariance (m/s)^2 (Doppler: white);
+* ``baro``: height above the ellipsoid (m), covariance (1, 1) m^2 of the white noise, the bias as
+  the error term ``baro.bias``: baro and GNSS heights are used together, each with its own bias;
 * ``vision``: 2-D horizontal position, value (lat_rad, lon_rad), covariance (north, east) m^2. The
   fix was computed with the estimated attitude, so its Jacobian includes the attitude error:
   ``dz = dp_NE + (h / d_D) (dtheta x d)_NE`` (d: camera boresight in NED, ``extra["boresight_body"]``,
@@ -37,10 +42,18 @@ Updates (the measurement's own covariance, Joseph form, NIS logged, chi-square g
   the fix was computed with, lets a replayed fix account for updates that came in between.
 
 A measurement refers to its capture time; it is applied at the epoch nearest that time and
-predicted there as ``p + v dt`` (``|dt| <= T / 2``; velocity is not extrapolated). After
-``gate_reset_count`` consecutive rejections of one kind (default 5: 1 s of 5 Hz GNSS) the filter
-*resets* on the next: it adds the squared innovation to the variances of the observed states and
-applies that measurement ungated.
+predicted there as ``p + v dt`` (``|dt| <= T / 2``; velocity is not extrapolated).
+
+Reset rules, per kind. GNSS and baro: after ``gate_reset_count`` consecutive rejections of one
+kind (default 5: 1 s of 5 Hz GNSS) the filter *resets* on the next: it adds the squared
+innovation to the variances of the observed states and applies that measurement ungated.
+Vision: a wrong visual fix is far more likely than a wrong GNSS fix, and a count alone would let
+a run of wrong fixes capture the filter. Rejected fixes form a chain while consecutive pairs are
+mutually consistent, ``(y_i - y_j)^T (S_i + S_j)^-1 (y_i - y_j) <= chi2_2(p)`` (p
+``vision_consistency_probability``, 9.210 at 99 %; y the innovation, S its covariance); an
+inconsistent fix restarts the chain from itself, an accepted one ends it. The fix that completes a
+chain of ``vision_reacquire_count`` (3) is applied with the horizontal variances inflated by its
+squared innovation ("reacquired").
 
 Latency (``latency_mode``): ``"replay"`` (default) keeps the last ``replay_window_s`` of epochs
 (:mod:`.replay`); a measurement arriving after its capture epoch rolls the filter back there,
@@ -62,25 +75,33 @@ While flagged the INS coasts and the innovations share its error, so the test be
 detection; GNSS is readmitted when both are back under their 99 % gates. The monitor sits out
 (emptying its windows) while the prediction is less certain than the measurement (trace ratio
 ``spoof_settle_ratio``), e.g. while re-converging after an outage, when innovations are not
-white. Velocity is the default because a receiver's
-position errors are correlated over minutes and jump when satellites enter or leave the
-solution: position windows then raise false alarms, Doppler velocity windows do not, and the
-drag shows in the velocity first.
+white. Velocity is the default: the drag shows in the velocity first, and a position window
+depends on how well the correlated GNSS errors are modelled.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal, NamedTuple, get_args
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.stats import chi2
 
 from harness.flight.trajectory import Trajectory, TrajectoryPoint
+from harness.fusion.error_states import ErrorStates, augment, propagate_errors
+from harness.fusion.measurement import (
+    DIM,
+    KINDS,
+    ErrorTerm,
+    Kind,
+    Measurement,
+    UpdateRecord,
+    baro_measurements,
+)
 from harness.fusion.replay import History
 from harness.fusion.strapdown import (
     X_BA,
@@ -98,13 +119,13 @@ from harness.fusion.strapdown import (
     rpy_from_dcm,
     skew,
 )
-from harness.sensors.baro import BaroData
 from harness.sensors.camera import rotation_body_to_ned
 from harness.sensors.imu import ImuData, ImuGrade, get_grade
 
 __all__ = [
     "Kind",
     "FilterConfig",
+    "ErrorTerm",
     "Measurement",
     "UpdateRecord",
     "NavSolution",
@@ -119,10 +140,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-Kind = Literal["gnss", "gnss_vel", "baro", "vision"]
-_KINDS: tuple[str, ...] = get_args(Kind)
+_KINDS = KINDS
 _GNSS_KINDS = ("gnss", "gnss_vel")
-_DIM = {"gnss": 3, "gnss_vel": 3, "baro": 1, "vision": 2}
+_DIM = DIM
 _OBSERVED = {"gnss": [0, 1, 2], "gnss_vel": [3, 4, 5], "baro": [2], "vision": [0, 1]}
 _H = {kind: np.eye(15)[idx] * (-1.0 if kind == "baro" else 1.0) for kind, idx in _OBSERVED.items()}  # at dt = 0
 NEES_BLOCKS = {"position": slice(0, 3), "velocity": slice(3, 6), "attitude": slice(6, 9), "navigation": slice(0, 9)}
@@ -159,13 +179,17 @@ class FilterConfig:
       0.2 m/s per axis, 0.3 deg roll/pitch, 1 deg yaw; bias sigmas None = the grade's turn-on and
       instability combined;
     * ``gyro_rate_error``: gyro scale-factor/misalignment sigma (fraction); None = from the grade;
-    * ``gate_probability`` (0.99) and ``gate_reset_count`` (5): chi-square gate, reset after N;
+    * ``gate_probability`` (0.99) and ``gate_reset_count`` (5): chi-square gate; GNSS and baro reset
+      after N consecutive rejections (module doc);
+    * ``vision_reacquire_count`` (3) and ``vision_consistency_probability`` (0.99): a rejected vision
+      fix is applied ("reacquired") only when it completes a chain of this many consecutive rejected
+      fixes whose consecutive innovations agree at this chi-square probability (2 dof: 9.210);
+    * ``error_state_drop_tau`` (5): an error state no measurement has named for this many of its
+      correlation times is dropped (it has decorrelated to within exp(-5) = 0.7 %);
     * ``latency_mode`` ("replay") and ``replay_window_s`` (15 s; older fixes are logged "stale");
     * ``spoof_*``: the spoofing monitor: the GNSS kinds it watches (velocity; () turns it off,
       "gnss" adds the horizontal position, see the module doc), window (50 GNSS epochs: 10 s at
-      5 Hz), false-alarm probability per test (1e-4), settle ratio (1);
-    * ``baro_fallback_s`` (1 s): baro is a fallback height source, unused ("unused" in the log)
-      within this time of an applied GNSS position; None applies it always.
+      5 Hz), false-alarm probability per test (1e-4), settle ratio (1).
     """
 
     imu_grade: str | ImuGrade = "industrial"
@@ -180,13 +204,15 @@ class FilterConfig:
     gyro_rate_error: float | None = None
     gate_probability: float = 0.99
     gate_reset_count: int = 5
+    vision_reacquire_count: int = 3
+    vision_consistency_probability: float = 0.99
+    error_state_drop_tau: float = 5.0
     latency_mode: Literal["replay", "naive"] = "replay"
     replay_window_s: float = 15.0
     spoof_kinds: tuple[str, ...] = ("gnss_vel",)
     spoof_window: int = 50
     spoof_false_alarm: float = 1e-4
     spoof_settle_ratio: float = 1.0
-    baro_fallback_s: float | None = 1.0
 
     def __post_init__(self) -> None:
         unknown = set(self.spoof_kinds) - set(_GNSS_KINDS)
@@ -194,6 +220,8 @@ class FilterConfig:
             raise ValueError(f"spoof_kinds may hold {', '.join(_GNSS_KINDS)}; got {', '.join(sorted(unknown))}")
         if self.latency_mode not in ("replay", "naive"):
             raise ValueError(f"latency_mode must be 'replay' or 'naive', got {self.latency_mode!r}")
+        if self.vision_reacquire_count < 1 or self.gate_reset_count < 1:
+            raise ValueError("vision_reacquire_count and gate_reset_count must be >= 1")
 
     def initial_sigmas(self) -> FloatArray:
         """1 sigma of the 15 error states at start (NED pos, vel, attitude, accel bias, gyro bias)."""
@@ -225,58 +253,12 @@ class FilterConfig:
 
 
 @dataclass(frozen=True)
-class Measurement:
-    """One aiding measurement (see the module doc for each kind's value and covariance frames).
-
-    ``t_capture_s``: the instant it describes; ``t_arrival_s``: when it reaches the filter
-    (>= capture). ``extra``: free-form provenance (e.g. the AVL frame index), carried to the log.
-    """
-
-    t_capture_s: float
-    t_arrival_s: float
-    kind: Kind
-    value: FloatArray
-    cov: FloatArray
-    extra: Mapping[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.kind not in _DIM:
-            raise ValueError(f"unknown measurement kind {self.kind!r}; known: {', '.join(_KINDS)}")
-        m = _DIM[self.kind]
-        value = np.array(self.value, dtype=np.float64).reshape(-1)
-        cov = np.array(self.cov, dtype=np.float64).reshape(m, m) if np.size(self.cov) == m * m else None
-        if value.shape != (m,) or cov is None:
-            raise ValueError(f"a {self.kind} measurement needs a ({m},) value and ({m}, {m}) covariance")
-        if not self.t_arrival_s >= self.t_capture_s:
-            raise ValueError(f"arrival {self.t_arrival_s!r} s precedes capture {self.t_capture_s!r} s")
-        object.__setattr__(self, "value", value)
-        object.__setattr__(self, "cov", cov)
-
-
-@dataclass(frozen=True)
-class UpdateRecord:
-    """What became of one measurement: applied at state time ``t_apply_s`` (its capture epoch with
-    replay, its arrival otherwise), its NIS and degrees of freedom, and the decision: ``reason`` is
-    "accepted", "gated", "reset", "spoofing" (excluded by the monitor), "unused" (baro while GNSS
-    supplies the height; ``nis`` NaN) or "stale" (older than the replay window; ``nis`` NaN)."""
-
-    t_capture_s: float
-    t_arrival_s: float
-    t_apply_s: float
-    kind: str
-    accepted: bool
-    nis: float
-    dof: int
-    reason: str
-    extra: Mapping[str, Any]
-
-
-@dataclass(frozen=True)
 class NavSolution:
     """The filter's real-time output at ``t_s`` (K,): geodetic position, NED velocity, roll/pitch/yaw,
-    bias estimates (body axes), error-state covariance ``cov`` (K, 15, 15) (order as in the module
-    doc); ``updates``: one record per measurement, in arrival order; ``spoof_detected_s``: state
-    time the spoofing monitor first flagged GNSS (NaN if never)."""
+    bias estimates (body axes), covariance ``cov`` (K, 15, 15) of the 15 navigation error states
+    (order as in the module doc; the measurement error states are left out); ``updates``: one
+    record per measurement, in arrival order; ``spoof_detected_s``: state time the spoofing
+    monitor first flagged GNSS (NaN if never)."""
 
     t_s: FloatArray
     lat_rad: FloatArray
@@ -303,7 +285,8 @@ class NavSolution:
 @dataclass(frozen=True)
 class Estimate:
     """The current estimate: ``pose`` extrapolated to the asked time (position by v dt, within one
-    epoch; f/w are the epoch's bias-corrected mean readings), the error covariance (15, 15), and
+    epoch; f/w are the epoch's bias-corrected mean readings), the covariance (15, 15) of the
+    navigation error states, and
     the horizontal sigma (m): square root of the larger eigenvalue of the north/east covariance."""
 
     pose: TrajectoryPoint
@@ -321,7 +304,10 @@ class _Book(NamedTuple):
     flagged: bool
     flagged_s: float  # state time GNSS was last flagged
     detected_s: float  # ... first flagged
-    gnss_used_s: float  # state time of the last GNSS position applied
+    errors: ErrorStates  # the measurement error states after the 15 navigation states
+    vision_chain: tuple[
+        tuple[FloatArray, FloatArray], ...
+    ]  # (innovation, its covariance) of consecutive rejected fixes
 
 
 _EMPTY_WINDOWS: tuple[tuple[tuple[int, FloatArray], ...], ...] = ((), ())
@@ -386,12 +372,16 @@ class StreamingFilter:
         self._f_values = np.empty(len(_F_INDEX))
         self._f_scale = np.where(np.arange(len(_F_INDEX)) < 22, self._period, -self._period)  # F T; the C blocks are -C
         self._eye = np.eye(_N)
+        self._eyes: dict[int, FloatArray] = {}
         self._gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 2, 3)}
+        self._vision_consistency = float(chi2.ppf(config.vision_consistency_probability, _DIM["vision"]))
         dims = [sl.stop for sl in _MONITORED]
         self._spoof_flag = [float(chi2.ppf(1.0 - config.spoof_false_alarm, d)) for d in dims]
         self._spoof_readmit = [self._gate[d] for d in dims]  # hysteresis: back under the 99 % gate
         nan = math.nan
-        self._book = _Book((0,) * len(_KINDS), _EMPTY_WINDOWS, _ZERO_SUMS, (0.0, 0.0), False, nan, nan, -math.inf)
+        self._book = _Book(
+            (0,) * len(_KINDS), _EMPTY_WINDOWS, _ZERO_SUMS, (0.0, 0.0), False, nan, nan, ErrorStates(self._period), ()
+        )
         length = max(1, math.ceil(config.replay_window_s / self._period)) + 1
         self._history: History[_Book, _Queued] = History(length)
         self._history.push(start, self._x, self._p, self._book)
@@ -452,11 +442,11 @@ class StreamingFilter:
             w_body_rps=self._inc.dtheta[j] / self._period - x[X_BG],
         )
         eig = np.linalg.eigvalsh(self._p[0:2, 0:2])
-        return Estimate(pose, self._p.copy(), float(math.sqrt(max(eig[-1], 0.0))))
+        return Estimate(pose, self._p[:_N, :_N].copy(), float(math.sqrt(max(eig[-1], 0.0))))
 
     def solution(self) -> NavSolution:
         """The outputs recorded so far and the update log."""
-        x = np.array(self._out_x).reshape(-1, X_SIZE)
+        x = np.array(self._out_x).reshape(-1, X_SIZE)  # nominal navigation values only
         c_nb = x[:, X_DCM].reshape(-1, 3, 3)
         return NavSolution(
             t_s=np.array(self._out_t),
@@ -478,14 +468,17 @@ class StreamingFilter:
         """Nominal state and covariance from the current epoch to the next."""
         j = self._epoch
         inc = self._inc
-        terms = propagate(self._x, inc.dcm[j], inc.dv[j], inc.dtheta[j], self._period)
+        terms = propagate(self._x[:X_SIZE], inc.dcm[j], inc.dv[j], inc.dtheta[j], self._period)
         phi = self._transition(terms)
-        p = phi @ self._p @ phi.T + self._qd
+        p_nn = phi @ self._p[:_N, :_N] @ phi.T + self._qd
         q = self._rate_q[j]
-        p[6, 6] += q
-        p[7, 7] += q
-        p[8, 8] += q
-        self._p = p
+        p_nn[6, 6] += q
+        p_nn[7, 7] += q
+        p_nn[8, 8] += q
+        if self._p.shape[0] == _N:
+            self._p = p_nn
+        else:
+            propagate_errors(self._p, phi, p_nn, self._x[X_SIZE:], self._book.errors.decay)
 
     def _transition(self, e: EpochTerms) -> FloatArray:
         """Phi = I + F T + (F T)^2 / 2 for the error dynamics of the module doc.
@@ -546,8 +539,15 @@ class StreamingFilter:
             # GNSS was just flagged: re-run from the start of the suspicious window with GNSS excluded
             start, self._rollback = self._rollback, None
             epoch = self._history.get(start)
-            flagged = self._book
-            epoch.book = flagged._replace(rejections=epoch.book.rejections, gnss_used_s=epoch.book.gnss_used_s)
+            f = self._book
+            epoch.book = epoch.book._replace(
+                windows=f.windows,
+                sums=f.sums,
+                stats=f.stats,
+                flagged=f.flagged,
+                flagged_s=f.flagged_s,
+                detected_s=f.detected_s,
+            )
             self._replay(start)
 
     def _replay(self, first: int) -> None:
@@ -573,12 +573,19 @@ class StreamingFilter:
         x, m, dt = self._x, q.m, q.dt_s
         v = x[X_VEL]
         kind = m.kind
-        h = _H[kind].copy()
+        h = np.zeros((_DIM[kind], self._p.shape[0]))
+        h[:, :_N] = _H[kind]
+        index = self._book.errors.index
+        correlated = np.zeros(_DIM[kind])
+        for e in m.errors:
+            i = index[e.key]
+            h[:, _N + i] = e.gain
+            correlated += e.gain * x[X_SIZE + i]
         if kind == "gnss_vel":
-            return m.value - v, h
+            return m.value - v - correlated, h
         if kind == "baro":
             h[0, 5] = -dt
-            return np.array([m.value[0] - (x[2] - v[2] * dt)]), h
+            return np.array([m.value[0] - (x[2] - v[2] * dt)]) - correlated, h
         n = _DIM[kind]
         for j in range(n):
             h[j, 3 + j] = dt
@@ -599,53 +606,71 @@ class StreamingFilter:
                 rel = c_nb @ np.asarray(used).T  # exp([delta x]) to first order
                 delta = 0.5 * np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
                 d[0:2] -= (lever @ delta)[0:2]
-        return d[:n], h
+        return d[:n] - correlated, h
 
     def _apply(self, q: _Queued) -> None:
         """Gate, monitor, update and log one measurement at the current epoch."""
         m, kind = q.m, q.m.kind
-        book = self._book
         t_apply = float(self._inc.t_s[self._epoch])
-        fallback = self.config.baro_fallback_s
-        if kind == "baro" and fallback is not None and t_apply - book.gnss_used_s <= fallback:
-            self._records[q.seq] = UpdateRecord(
-                m.t_capture_s, m.t_arrival_s, t_apply, kind, False, math.nan, 1, "unused", m.extra
+        if m.errors:
+            errors, self._x, self._p = augment(
+                self._book.errors, self._x, self._p, m.errors, t_apply, self.config.error_state_drop_tau, X_SIZE, _N
             )
-            return
+            self._book = self._book._replace(errors=errors)
+        book = self._book
         y, h = self._innovation(q)
         ph = self._p @ h.T
         hph = h @ ph
-        s_inv = _inv(hph + m.cov)
+        s = hph + m.cov
+        s_inv = _inv(s)
         nis = float(y @ s_inv @ y)
         gate = self._gate[len(y)]
         k = _KINDS.index(kind)
         gnss = kind in _GNSS_KINDS
         if gnss and (book.flagged or kind in self.config.spoof_kinds):
             book = self._monitor(book, _GNSS_KINDS.index(kind), y, hph, m.cov)
-        count = book.rejections[k]
+        count, chain = book.rejections[k], book.vision_chain
         if gnss and book.flagged:
             reason = "spoofing"
         elif nis <= gate:
-            reason, count = "accepted", 0
+            reason, count, chain = "accepted", 0, ()
+        elif kind == "vision":
+            chain = self._extend_chain(chain, y, s)
+            reason = "gated"
+            if len(chain) >= self.config.vision_reacquire_count:
+                reason, chain = "reacquired", ()
         elif count + 1 >= self.config.gate_reset_count:
             reason, count = "reset", 0
+        else:
+            reason, count = "gated", count + 1
+        if reason in ("reset", "reacquired"):
             idx = _OBSERVED[kind]
             self._p[idx, idx] += y**2
             ph = self._p @ h.T
             s_inv = _inv(h @ ph + m.cov)
-        else:
-            reason, count = "gated", count + 1
         if count != book.rejections[k]:
             book = book._replace(rejections=_set(book.rejections, k, count))
-        applied = reason in ("accepted", "reset")
-        if applied and kind == "gnss":
-            book = book._replace(gnss_used_s=t_apply)
+        if kind == "vision" and chain is not book.vision_chain:
+            book = book._replace(vision_chain=chain)
+        applied = reason in ("accepted", "reset", "reacquired")
         self._book = book
         if applied:
             self._correct(y, h, ph @ s_inv, m.cov)
         self._records[q.seq] = UpdateRecord(
             m.t_capture_s, m.t_arrival_s, t_apply, kind, applied, nis, len(y), reason, m.extra
         )
+
+    def _extend_chain(
+        self, chain: tuple[tuple[FloatArray, FloatArray], ...], y: FloatArray, s: FloatArray
+    ) -> tuple[tuple[FloatArray, FloatArray], ...]:
+        """The chain of rejected vision fixes with (y, s) added, or restarted from it when it disagrees
+        with the last one: ``(y - y_last)^T (s + s_last)^-1 (y - y_last)`` above the consistency bound."""
+        if chain:
+            y_last, s_last = chain[-1]
+            d = y - y_last
+            if float(d @ _inv(s + s_last) @ d) <= self._vision_consistency:
+                return (*chain, (y, s))
+        return ((y, s),)
 
     def _monitor(self, book: _Book, i: int, y: FloatArray, hph: FloatArray, r: FloatArray) -> _Book:
         """One step of the spoofing monitor for GNSS kind ``i`` (see the module doc)."""
@@ -690,12 +715,22 @@ class StreamingFilter:
             self._rollback = max(min(w[0][0] for w in windows if w), self._history.oldest)
         detected = now if flagged and math.isnan(book.detected_s) else book.detected_s
         flagged_s = now if flagged else book.flagged_s
-        windows, sums, stats = _EMPTY_WINDOWS, _ZERO_SUMS, (0.0, 0.0)
-        return _Book(book.rejections, windows, sums, stats, flagged, flagged_s, detected, book.gnss_used_s)
+        return book._replace(
+            windows=_EMPTY_WINDOWS,
+            sums=_ZERO_SUMS,
+            stats=(0.0, 0.0),
+            flagged=flagged,
+            flagged_s=flagged_s,
+            detected_s=detected,
+        )
 
     def _correct(self, y: FloatArray, h: FloatArray, gain: FloatArray, r: FloatArray) -> None:
         """Joseph-form covariance update with ``gain``, and injection of the error estimate."""
-        ikh = self._eye - gain @ h
+        n = self._p.shape[0]
+        eye = self._eyes.get(n)
+        if eye is None:
+            eye = self._eyes[n] = np.eye(n)
+        ikh = eye - gain @ h
         p = ikh @ self._p @ ikh.T + gain @ r @ gain.T
         self._p = 0.5 * (p + p.T)
         dx = gain @ y
@@ -705,14 +740,15 @@ class StreamingFilter:
         x[X_DCM] = (rotation_matrix(dx[6:9]) @ x[X_DCM].reshape(3, 3)).ravel()
         x[X_BA] += dx[9:12]
         x[X_BG] += dx[12:15]
+        x[X_SIZE:] += dx[_N:]
 
     def _record_output(self) -> None:
         t = self.time_s
         if t + _EPS_S < self._next_out:
             return
         self._out_t.append(t)
-        self._out_x.append(self._x.copy())
-        self._out_p.append(self._p.copy())
+        self._out_x.append(self._x[:X_SIZE].copy())
+        self._out_p.append(self._p[:_N, :_N].copy())
         while self._next_out <= t + _EPS_S:
             self._next_out += self._out_period
 
@@ -758,14 +794,6 @@ def run_filter(
         flt.add(m)
     flt.advance_to(flt.end_s)
     return flt.solution()
-
-
-def baro_measurements(baro: BaroData, sigma_m: float | None = None) -> list[Measurement]:
-    """Zero-latency ``baro`` measurements; sigma None = the sensor's noise and bias sigmas combined."""
-    var = np.array([[(baro.total_sigma_m if sigma_m is None else sigma_m) ** 2]])
-    return [
-        Measurement(float(t), float(t), "baro", np.array([h]), var) for t, h in zip(baro.t_s, baro.alt_m, strict=True)
-    ]
 
 
 def perturbed_init(point: TrajectoryPoint, config: FilterConfig, rng: np.random.Generator) -> TrajectoryPoint:

@@ -6,7 +6,9 @@ measurements applied at the epoch, in order. A measurement that arrives late is 
 epoch of its capture time; the filter then restores that epoch's snapshot and re-runs every
 later epoch: re-propagate with the buffered IMU increments, re-apply each epoch's measurements
 (gating decisions included). The result is the state a zero-latency filter would have reached,
-computed by the same operations in the same order.
+computed by the same operations in the same order. The state and covariance may differ in size
+from epoch to epoch (measurement error states come and go, see :mod:`.error_states`); the
+bookkeeping snapshot says which states they hold.
 """
 
 from __future__ import annotations

@@ -15,12 +15,25 @@ Per epoch (``rate_hz``) and per satellite of the constellation:
    troposphere/clock/ephemeris and multipath terms + white DLL jitter (Conker, from the mean
    C/N0 and S4) + the spoofer's consistent shift;
 5. weighted least squares for ECEF position and clock (weights 1/sigma^2 of the full
-   budget), covariance ``(H^T W H)^-1`` rotated to NED at the fix.
+   budget), covariance ``(H^T W H)^-1`` rotated to NED at the fix;
+6. pseudorange rate (Doppler) = range rate + clock drift + white tracking jitter
+   (:func:`range_rate_sigma_mps`: FLL thermal jitter with Conker's amplitude-fading terms,
+   plus the Conker phase-scintillation PLL error differenced over the fix interval), and a
+   weighted least-squares fix for ECEF velocity and clock drift through the same geometry,
+   covariance rotated to NED.
+
+The error of a fix splits, through the WLS gain ``A = (H^T W H)^-1 H^T W`` (position rows, NED),
+into a white part (the DLL jitter: ``cov_white_ned_m2 = A diag(sigma_DLL^2) A^T``) and one
+correlated term per tracked link and Gauss-Markov budget term: ``A[:, s] sigma u``, ``u`` the
+term's unit-variance Gauss-Markov process (named ``gnss.<term>.prnNN``, correlation time of the
+term). A filter that keeps ``u`` as states sees the fix error exactly as it is made: correlated
+over the budget's time constants, and jumping when a link enters or leaves the solution (the
+gain of every link changes with the geometry). ``cov_ned_m2`` is the sum of both parts.
 
 An epoch is valid when no outage window covers it, at least 4 links are tracked and the
-PDOP of the tracked links is at most ``max_pdop``. Velocity is the truth velocity (plus
-the spoofer's drag velocity) with white noise ``velocity_sigma_mps`` per NED axis, a stand-in
-for a Doppler solution.
+PDOP of the tracked links is at most ``max_pdop``; the velocity fix is valid with the
+position fix. Under spoofing the signals describe the false position and velocity (the
+spoofer's drag), so both fixes follow it.
 
 Phases, in priority order: ``outage`` (inside an outage window) > ``spoofing`` (spoofer
 active) > ``jamming`` (the jammers lower C/N0 by >= 3 dB) > ``scintillation`` (a visible
@@ -74,6 +87,7 @@ from harness.sensors.gnss.scintillation import (
     PLL_BN_HZ,
     PLL_ETA_S,
     PLL_LOSS_OF_LOCK_RAD,
+    S4_LOSS_OF_LOCK,
     BubbleField,
     ScintillationSource,
     ScintillationWindow,
@@ -81,6 +95,7 @@ from harness.sensors.gnss.scintillation import (
     csm_field,
     dll_sigma_m,
     pierce_points,
+    pll_phase_var_rad2,
     pll_sigma_rad,
     slant_s4,
     track_lock,
@@ -94,6 +109,8 @@ __all__ = [
     "OutageWindow",
     "ReceiverConfig",
     "GnssEpoch",
+    "L1_WAVELENGTH_M",
+    "range_rate_sigma_mps",
     "simulate_receiver",
 ]
 
@@ -113,6 +130,9 @@ _CLOCK_BIAS_SIGMA_S = 1e-6  # true receiver clock: bias at t = 0 ...
 _CLOCK_DRIFT_SIGMA = 1e-7  # ... and frequency offset (s/s), both Gaussian per run
 _WLS_MAX_ITER = 12
 _WLS_TOL_M = 1e-4
+L1_WAVELENGTH_M = _C_MPS / 1575.42e6
+"""GPS L1 carrier wavelength, m."""
+_SAT_VELOCITY_STEP_S = 1.0  # central difference of the almanac orbits for satellite velocities
 
 
 @dataclass(frozen=True)
@@ -138,6 +158,8 @@ class ReceiverConfig:
     ``constellation`` is a name of :data:`~harness.sensors.gnss.almanac.CONSTELLATIONS` or a
     YUMA file path. Tracking loops: Conker defaults (3rd-order PLL);
     ``phase_t_at_s4_1_rad2_hz`` is the phase-scintillation strength T at S4 = 1, scaled by S4^2.
+    Doppler: a frequency-lock loop of noise bandwidth ``fll_bn_hz`` and predetection time
+    ``fll_eta_s`` (2 Hz, 10 ms: about 0.05 m/s per link at 45 dB-Hz).
     """
 
     rate_hz: float = 5.0
@@ -155,13 +177,14 @@ class ReceiverConfig:
     tropo_clock_ephem_tau_s: float = 1800.0
     multipath_sigma_m: float = 0.5
     multipath_tau_s: float = 30.0
-    velocity_sigma_mps: float = 0.05
     pll_bn_hz: float = PLL_BN_HZ
     pll_eta_s: float = PLL_ETA_S
     phase_t_at_s4_1_rad2_hz: float = PHASE_T_AT_S4_1_RAD2_HZ
     dll_bn_hz: float = DLL_BN_HZ
     dll_eta_s: float = DLL_ETA_S
     dll_spacing_chips: float = DLL_SPACING_CHIPS
+    fll_bn_hz: float = 2.0
+    fll_eta_s: float = 0.01
 
     def __post_init__(self) -> None:
         if not 0.0 < self.rate_hz <= CSM_RATE_HZ:
@@ -180,7 +203,12 @@ class GnssEpoch:
     geodetic WGS-84 (rad, m above the ellipsoid) and ``v_ned_mps`` (3,) the NED velocity
     (m/s), NaN when not ``valid``; ``cov_ned_m2`` (3, 3) is the WLS position covariance in NED
     at the fix (m^2, NaN when not valid); ``clock_bias_m`` is the WLS receiver clock estimate
-    (m, NaN when not valid). Both arrays are read-only. ``pdop``/``hdop`` are those of the
+    (m, NaN when not valid). The position error splits (module docstring) into a white part of
+    covariance ``cov_white_ned_m2`` (3, 3) and the correlated terms ``error_keys`` (K,) with
+    correlation times ``error_tau_s`` (K,) and NED gains ``error_gain_ned_m`` (K, 3): error =
+    white + sum_k gain_k u_k, u_k unit-variance Gauss-Markov (empty when not valid).
+    ``cov_vel_ned_m2`` (3, 3) is the Doppler WLS velocity covariance, (m/s)^2 (white; NaN when
+    not valid). Arrays are read-only. ``pdop``/``hdop`` are those of the
     tracked links (NaN with fewer than 4). ``prns``, ``cn0_dbhz`` (instantaneous, with fading,
     jamming and spoofing), ``s4`` (slant, all sources) and ``tracked`` list every *visible*
     link (healthy, above the mask) in PRN order; ``n_tracked`` counts the tracked ones (0
@@ -204,6 +232,11 @@ class GnssEpoch:
     s4: tuple[float, ...]
     tracked: tuple[bool, ...]
     clock_bias_m: float
+    cov_white_ned_m2: FloatArray
+    error_keys: tuple[str, ...]
+    error_tau_s: tuple[float, ...]
+    error_gain_ned_m: FloatArray
+    cov_vel_ned_m2: FloatArray
 
 
 @dataclass(frozen=True)
@@ -248,12 +281,13 @@ def _link_name(prn: int) -> str:
 
 @dataclass(frozen=True)
 class _Links:
-    """Per-epoch link state (T, S): tracked flag, instantaneous and mean C/N0, slant S4, DLL sigma."""
+    """Per-epoch link state (T, S): tracked flag, instantaneous C/N0, slant S4, DLL and Doppler sigmas."""
 
     tracked: BoolArray
     cn0_dbhz: FloatArray
     s4: FloatArray
     dll_sigma_m: FloatArray
+    rate_sigma_mps: FloatArray
 
 
 def _track_links(
@@ -294,6 +328,7 @@ def _track_links(
     cn0 = np.full((n_t, n_s), np.nan)
     s4 = np.zeros((n_t, n_s))
     sigma = np.full((n_t, n_s), np.inf)
+    rate_sigma = np.full((n_t, n_s), np.inf)
     for s, prn in enumerate(prns):
         progress(s / n_s)
         if not visible[:, s].any():
@@ -320,17 +355,42 @@ def _track_links(
         sigma[:, s] = dll_sigma_m(
             cn0_mean[at_epoch], s4_link[at_epoch], config.dll_bn_hz, config.dll_eta_s, config.dll_spacing_chips
         )
-    return _Links(tracked, cn0, s4, sigma)
+        rate_sigma[:, s] = range_rate_sigma_mps(cn0_mean[at_epoch], s4_link[at_epoch], config)
+    return _Links(tracked, cn0, s4, sigma, rate_sigma)
 
 
-def _wls(sat_ecef_m: FloatArray, rho_m: FloatArray, weight: FloatArray) -> tuple[FloatArray, FloatArray]:
+def range_rate_sigma_mps(cn0_dbhz: FloatArray, s4: FloatArray, config: ReceiverConfig) -> FloatArray:
+    """Pseudorange-rate (Doppler) jitter (m/s) of one link at mean C/N0 (dB-Hz) and slant S4; inf at loss of lock.
+
+    FLL thermal frequency jitter (Kaplan and Hegarty, tracking-loop chapter, F = 1), with the
+    amplitude-fading terms Conker applies to the PLL and DLL: ``sigma_f^2 = 4 Bn (1 + 1 / (T c/n0
+    (1 - 2 S4^2))) / ((2 pi T)^2 c/n0 (1 - S4^2))`` Hz^2 (Bn ``fll_bn_hz``, T ``fll_eta_s``), plus
+    the Conker phase-scintillation PLL error differenced over one fix interval T_fix:
+    ``2 sigma_phiS^2 / (2 pi T_fix)^2``; converted with the L1 wavelength.
+    """
+    c = 10.0 ** (np.asarray(cn0_dbhz, dtype=np.float64) / 10.0)
+    s4 = np.asarray(s4, dtype=np.float64)
+    one, two = 1.0 - s4**2, 1.0 - 2.0 * s4**2
+    t = config.fll_eta_s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        freq_var = 4.0 * config.fll_bn_hz * (1.0 + 1.0 / (t * c * two)) / ((2.0 * math.pi * t) ** 2 * c * one)
+    phase_var = pll_phase_var_rad2(s4, config.pll_bn_hz, t_at_s4_1_rad2_hz=config.phase_t_at_s4_1_rad2_hz)
+    fix_interval = 1.0 / config.rate_hz
+    var = L1_WAVELENGTH_M**2 * (freq_var + 2.0 * phase_var / (2.0 * math.pi * fix_interval) ** 2)
+    lost = s4 >= S4_LOSS_OF_LOCK
+    return np.asarray(np.where(lost, np.inf, np.sqrt(np.where(lost, 1.0, var))))
+
+
+def _wls(sat_ecef_m: FloatArray, rho_m: FloatArray, weight: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Batched Gauss-Newton WLS for ECEF position and clock (m) from the Earth's centre.
 
     ``sat_ecef_m`` (V, S, 3), ``rho_m`` (V, S), ``weight`` (V, S) with 0 for unused links.
-    Returns the state (V, 4) and its covariance (V, 4, 4).
+    Returns the state (V, 4), its covariance (V, 4, 4) and the gain ``(H^T W H)^-1 H^T W``
+    (V, 4, S) at the solution: the state's response to a pseudorange error (0 for unused links).
     """
     x = np.zeros((rho_m.shape[0], 4))
     normal = np.zeros((rho_m.shape[0], 4, 4))
+    hw = np.zeros(rho_m.shape + (4,))
     for _ in range(_WLS_MAX_ITER):
         los = sat_ecef_m - x[:, None, :3]
         rng = np.linalg.norm(los, axis=-1)
@@ -342,7 +402,26 @@ def _wls(sat_ecef_m: FloatArray, rho_m: FloatArray, weight: FloatArray) -> tuple
         x += step
         if step.size == 0 or np.max(np.abs(step)) < _WLS_TOL_M:
             break
-    return x, np.asarray(np.linalg.inv(normal), dtype=np.float64)
+    cov = np.asarray(np.linalg.inv(normal), dtype=np.float64)
+    return x, cov, np.einsum("vij,vsj->vis", cov, hw)
+
+
+def _velocity_wls(
+    los_m: FloatArray, sat_vel_mps: FloatArray, rate_mps: FloatArray, weight: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Batched WLS for ECEF velocity (m/s) and clock drift (m/s) from pseudorange rates.
+
+    ``los_m`` (V, S, 3): receiver-to-satellite vectors (ECEF, m) from the position fix;
+    ``sat_vel_mps`` (V, S, 3) satellite ECEF velocities; ``rate_mps`` (V, S) measured
+    pseudorange rates; ``weight`` (V, S) 1/sigma^2 with 0 for unused links. The model
+    ``rate = (v_sat - v) . u + drift`` is linear: one solve. Returns (V, 4) and (V, 4, 4).
+    """
+    u = los_m / np.linalg.norm(los_m, axis=-1, keepdims=True)
+    h = np.concatenate([-u, np.ones(u.shape[:-1] + (1,))], axis=-1)
+    hw = h * weight[..., None]
+    cov = np.asarray(np.linalg.inv(np.einsum("vsi,vsj->vij", hw, h)), dtype=np.float64)
+    resid = np.where(weight > 0.0, rate_mps - np.einsum("vsi,vsi->vs", sat_vel_mps, u), 0.0)
+    return np.einsum("vij,vj->vi", cov, np.einsum("vsi,vs->vi", hw, resid)), cov
 
 
 def _phases(outage: BoolArray, spoofing: BoolArray, jam_loss_db: FloatArray, s4_max: FloatArray) -> list[Phase]:
@@ -375,26 +454,36 @@ def _signal_levels(
     return cn0, effective_cn0_dbhz(cn0, js_db, np.array([j.q for j in jammers]))
 
 
-def _pseudorange_errors(
-    prns: Sequence[int], used: BoolArray, dll_sigma: FloatArray, local_h: FloatArray, config: ReceiverConfig, seed: int
-) -> tuple[FloatArray, FloatArray]:
-    """Pseudorange errors (T, S) in m and the variance (T, S) in m^2 the WLS weights by.
-
-    Gauss-Markov ionosphere, troposphere/clock/ephemeris and multipath on every link, DLL
-    jitter (white) on the tracked ones; one generator per term and link.
-    """
+def _budget(local_h: FloatArray, config: ReceiverConfig) -> list[tuple[str, FloatArray, float]]:
+    """The Gauss-Markov pseudorange terms: (name, sigma per epoch (T,) in m, correlation time s)."""
     n_t = local_h.size
-    dt = 1.0 / config.rate_hz
     iono_sigma = np.where(
         _hours_in(local_h, config.evening_start_h, config.evening_end_h),
         config.iono_sigma_evening_m,
         config.iono_sigma_day_m,
     )
-    budget = [
+    return [
         ("iono", iono_sigma, config.iono_tau_s),
         ("tce", np.full(n_t, config.tropo_clock_ephem_sigma_m), config.tropo_clock_ephem_tau_s),
         ("multipath", np.full(n_t, config.multipath_sigma_m), config.multipath_tau_s),
     ]
+
+
+def _pseudorange_errors(
+    prns: Sequence[int],
+    used: BoolArray,
+    dll_sigma: FloatArray,
+    budget: Sequence[tuple[str, FloatArray, float]],
+    config: ReceiverConfig,
+    seed: int,
+) -> tuple[FloatArray, FloatArray]:
+    """Pseudorange errors (T, S) in m and the variance (T, S) in m^2 the WLS weights by.
+
+    The Gauss-Markov ``budget`` terms on every link, DLL jitter (white) on the tracked ones;
+    one generator per term and link.
+    """
+    n_t = used.shape[0]
+    dt = 1.0 / config.rate_hz
     tracking = np.where(used, dll_sigma, 0.0)
     errors = np.zeros(used.shape)
     variance = tracking**2
@@ -414,6 +503,32 @@ def _spoof_shift_m(spoofer: Spoofer, truth: _Truth, sat_ecef_m: FloatArray, rang
     false_pos = truth.ecef_m + np.einsum("tji,tj->ti", r_ned, spoof_offset_ned_m(spoofer, truth.t_s))
     shift = np.linalg.norm(sat_ecef_m - false_pos[:, None, :], axis=-1) - range_m + spoofer.clock_m(truth.t_s)[:, None]
     return np.where(spoofer.active(truth.t_s)[:, None], shift, 0.0)
+
+
+def _satellite_velocities(almanac: Almanac, gps_tow_s: FloatArray) -> FloatArray:
+    """(T, S, 3) satellite velocities in the rotating ECEF frame (m/s), by a central difference of the orbits."""
+    h = 0.5 * _SAT_VELOCITY_STEP_S
+    return np.asarray((almanac.ecef_m(gps_tow_s + h) - almanac.ecef_m(gps_tow_s - h)) / _SAT_VELOCITY_STEP_S)
+
+
+def _range_rates(almanac: Almanac, gps_tow_s: FloatArray, truth: _Truth, spoofer: Spoofer | None) -> FloatArray:
+    """(T, S) true range rates (m/s) of every satellite as the signals describe them.
+
+    Relative ECEF velocity along the line of sight from the receiver; under spoofing, from the
+    false position moving with the false velocity (truth plus the drag, NED at the false position).
+    """
+    r_ned = ned_rotation(truth.lat_rad, truth.lon_rad)
+    v_ned = truth.v_ned_mps
+    pos = truth.ecef_m
+    if spoofer is not None:
+        v_ned = v_ned + spoof_velocity_ned_mps(spoofer, truth.t_s)
+        pos = pos + np.einsum("tji,tj->ti", r_ned, spoof_offset_ned_m(spoofer, truth.t_s))
+        lat, lon, _ = ecef_to_geodetic(pos)
+        r_ned = ned_rotation(lat, lon)
+    v_rx = np.einsum("tji,tj->ti", r_ned, v_ned)
+    los = almanac.ecef_m(gps_tow_s) - pos[:, None, :]
+    u = los / np.linalg.norm(los, axis=-1, keepdims=True)
+    return np.asarray(np.einsum("tsi,tsi->ts", _satellite_velocities(almanac, gps_tow_s) - v_rx[:, None, :], u))
 
 
 def _readonly(a: FloatArray) -> FloatArray:
@@ -481,26 +596,43 @@ def simulate_receiver(
     dops = dop(az, el, used)
     valid = ~outage & (n_used >= _MIN_SATS) & (dops.pdop <= config.max_pdop)
 
-    errors, variance = _pseudorange_errors(prns, used, links.dll_sigma_m, local_h, config, seed)
+    budget = _budget(local_h, config)
+    errors, variance = _pseudorange_errors(prns, used, links.dll_sigma_m, budget, config, seed)
     clock_rng = generator(seed, "gnss.clock")
-    clock_m = _C_MPS * (clock_rng.normal(0.0, _CLOCK_BIAS_SIGMA_S) + clock_rng.normal(0.0, _CLOCK_DRIFT_SIGMA) * t)
+    clock_bias_s, clock_drift = clock_rng.normal(0.0, _CLOCK_BIAS_SIGMA_S), clock_rng.normal(0.0, _CLOCK_DRIFT_SIGMA)
+    clock_m = _C_MPS * (clock_bias_s + clock_drift * t)
     rho = range_m + clock_m[:, None] + errors
-    vel = truth.v_ned_mps + generator(seed, "gnss.velocity").normal(0.0, config.velocity_sigma_mps, (n_t, 3))
+    rate = _range_rates(almanac, gps_tow, truth, spoofer) + _C_MPS * clock_drift
+    for s, prn in enumerate(prns):
+        rate[:, s] += links.rate_sigma_mps[:, s] * generator(seed, f"gnss.doppler.{_link_name(prn)}").standard_normal(
+            n_t
+        )
     if spoofer is not None:
         rho += _spoof_shift_m(spoofer, truth, sat, range_m)
-        vel += spoof_velocity_ned_mps(spoofer, t)
-    vel[~valid] = np.nan
 
     state = np.full((n_t, 4), np.nan)
     geodetic = np.full((n_t, 3), np.nan)
+    vel = np.full((n_t, 3), np.nan)
     cov_ned = np.full((n_t, 3, 3), np.nan)
+    cov_white = np.full((n_t, 3, 3), np.nan)
+    cov_vel = np.full((n_t, 3, 3), np.nan)
+    gain_ned = np.zeros((n_t, 3, len(prns)))
     v = np.flatnonzero(valid)
     if v.size:
-        x, cov = _wls(sat[v], rho[v], np.where(used[v], 1.0 / variance[v], 0.0))
+        x, cov, gain = _wls(sat[v], rho[v], np.where(used[v], 1.0 / variance[v], 0.0))
         state[v] = x
         geodetic[v] = np.stack(ecef_to_geodetic(x[:, :3]), axis=-1)
         r_fix = ned_rotation(geodetic[v, 0], geodetic[v, 1])
-        cov_ned[v] = r_fix @ cov[:, :3, :3] @ np.swapaxes(r_fix, -1, -2)
+        r_fix_t = np.swapaxes(r_fix, -1, -2)
+        cov_ned[v] = r_fix @ cov[:, :3, :3] @ r_fix_t
+        gain_ned[v] = r_fix @ gain[:, :3, :]
+        white = np.where(used[v], links.dll_sigma_m[v], 0.0) ** 2
+        cov_white[v] = np.einsum("vis,vs,vjs->vij", gain_ned[v], white, gain_ned[v])
+        rate_weight = np.where(used[v], 1.0 / links.rate_sigma_mps[v] ** 2, 0.0)
+        sat_vel = _satellite_velocities(almanac, gps_tow[v])
+        xv, cv = _velocity_wls(sat[v] - x[:, None, :3], sat_vel, rate[v], rate_weight)
+        vel[v] = np.einsum("vij,vj->vi", r_fix, xv[:, :3])
+        cov_vel[v] = r_fix @ cv[:, :3, :3] @ r_fix_t
 
     jam_loss = np.max(np.where(visible, cn0 - cn0_eff, 0.0), axis=1, initial=0.0)
     s4_max = np.max(np.where(visible, links.s4, 0.0), axis=1, initial=0.0)
@@ -508,26 +640,44 @@ def simulate_receiver(
     report(0.95)
 
     prn_array = np.array(prns)
-    epochs = [
-        GnssEpoch(
-            t_s=float(t[k]),
-            valid=bool(valid[k]),
-            phase=phases[k],
-            lat_rad=float(geodetic[k, 0]),
-            lon_rad=float(geodetic[k, 1]),
-            alt_m=float(geodetic[k, 2]),
-            v_ned_mps=_readonly(vel[k]),
-            cov_ned_m2=_readonly(cov_ned[k]),
-            n_tracked=int(n_used[k]),
-            pdop=float(dops.pdop[k]),
-            hdop=float(dops.hdop[k]),
-            prns=tuple(prn_array[visible[k]].tolist()),
-            cn0_dbhz=tuple(links.cn0_dbhz[k, visible[k]].tolist()),
-            s4=tuple(links.s4[k, visible[k]].tolist()),
-            tracked=tuple(used[k, visible[k]].tolist()),
-            clock_bias_m=float(state[k, 3]),
-        )
-        for k in range(n_t)
+    terms = [
+        (f"gnss.{name}.{_link_name(prn)}", tau, s, sigma) for name, sigma, tau in budget for s, prn in enumerate(prns)
     ]
+
+    def correlated(k: int) -> tuple[tuple[str, ...], tuple[float, ...], FloatArray]:
+        """The correlated terms of epoch ``k``: keys, correlation times, NED gains (K, 3)."""
+        if not valid[k]:
+            return (), (), np.zeros((0, 3))
+        on = [(key, tau, gain_ned[k, :, s] * sigma[k]) for key, tau, s, sigma in terms if used[k, s]]
+        return tuple(o[0] for o in on), tuple(o[1] for o in on), np.array([o[2] for o in on])
+
+    epochs = []
+    for k in range(n_t):
+        keys, taus, gains = correlated(k)
+        epochs.append(
+            GnssEpoch(
+                t_s=float(t[k]),
+                valid=bool(valid[k]),
+                phase=phases[k],
+                lat_rad=float(geodetic[k, 0]),
+                lon_rad=float(geodetic[k, 1]),
+                alt_m=float(geodetic[k, 2]),
+                v_ned_mps=_readonly(vel[k]),
+                cov_ned_m2=_readonly(cov_ned[k]),
+                n_tracked=int(n_used[k]),
+                pdop=float(dops.pdop[k]),
+                hdop=float(dops.hdop[k]),
+                prns=tuple(prn_array[visible[k]].tolist()),
+                cn0_dbhz=tuple(links.cn0_dbhz[k, visible[k]].tolist()),
+                s4=tuple(links.s4[k, visible[k]].tolist()),
+                tracked=tuple(used[k, visible[k]].tolist()),
+                clock_bias_m=float(state[k, 3]),
+                cov_white_ned_m2=_readonly(cov_white[k]),
+                error_keys=keys,
+                error_tau_s=taus,
+                error_gain_ned_m=_readonly(gains),
+                cov_vel_ned_m2=_readonly(cov_vel[k]),
+            )
+        )
     report(1.0)
     return epochs
