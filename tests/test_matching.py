@@ -320,3 +320,54 @@ def test_match_rejects_bad_inputs(map_edges: np.ndarray) -> None:
     outside = SearchWindow(MAP_SIZE - 100, 0, 300, 300)
     with pytest.raises(ValueError, match="inside the map"):
         match(map_edges, template, None, outside, TRUE_COL, TRUE_ROW, config)
+
+
+def _brute_force_masked(
+    patch: np.ndarray, template: np.ndarray, mask: np.ndarray, valid: np.ndarray, matcher: Matcher
+) -> np.ndarray:
+    """Scores by their definition, position by position: only pixels valid in the mask and the map."""
+    h, w = template.shape
+    out = np.zeros((patch.shape[0] - h + 1, patch.shape[1] - w + 1))
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            both = (mask != 0) & (valid[i : i + h, j : j + w] != 0)
+            if both.sum() < matching.MIN_VALID_OVERLAP * np.count_nonzero(mask):
+                continue
+            t = template[both].astype(float)
+            m = patch[i : i + h, j : j + w][both].astype(float)
+            if matcher == "ccorr":
+                out[i, j] = (t * m).sum() / t.sum() if t.sum() > 0 else 0.0
+            elif t.std() > 0 and m.std() > 0:
+                out[i, j] = np.corrcoef(t, m)[0, 1]
+    return out
+
+
+@pytest.mark.parametrize("matcher", MATCHERS)
+@pytest.mark.parametrize("seed", [0, 2])
+def test_masked_map_surfaces_equal_brute_force(matcher: Matcher, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    blobs = cv2.GaussianBlur(rng.standard_normal((60, 70)), (0, 0), 4.0)
+    valid = (blobs > -0.5 * blobs.std()).astype(np.uint8)  # about 40 % invalid, in blobs
+    patch = (rng.random((60, 70)) < 0.2).astype(np.uint8) * valid
+    template = (rng.random((22, 26)) < 0.25).astype(np.uint8)
+    mask = (rng.random(template.shape) < 0.85).astype(np.uint8)
+    window = SearchWindow(0, 0, 70, 60)
+    result = match(patch, template, mask, window, 0.0, 0.0, MatchConfig(matcher), map_valid=valid)
+    expected = _brute_force_masked(patch, template * mask, mask, valid, matcher)
+    assert 0 < np.count_nonzero(expected == 0.0) < expected.size  # some positions lack valid overlap
+    np.testing.assert_allclose(result.surface, expected, atol=1e-5)
+
+
+@pytest.mark.parametrize("matcher", MATCHERS)
+def test_an_all_valid_map_mask_changes_nothing(map_edges: np.ndarray, matcher: Matcher) -> None:
+    template = _jitter(_cut(map_edges), 0.3, 2)
+    window = search_window(TRUE_COL, TRUE_ROW, template.shape, 5.0, map_edges.shape)
+    assert window is not None
+    plain = match(map_edges, template, None, window, TRUE_COL, TRUE_ROW, MatchConfig(matcher))
+    valid = np.ones_like(map_edges)
+    valid[:50] = 0  # invalid rows far from the window: the window itself is wholly valid
+    masked = match(map_edges, template, None, window, TRUE_COL, TRUE_ROW, MatchConfig(matcher), map_valid=valid)
+    np.testing.assert_array_equal(masked.surface, plain.surface)
+    assert (masked.col, masked.row, masked.reason) == (plain.col, plain.row, plain.reason)
+    with pytest.raises(ValueError, match="map_valid"):
+        match(map_edges, template, None, window, 0.0, 0.0, MatchConfig(matcher), map_valid=valid[:-1])

@@ -108,3 +108,18 @@ def test_inner_box_lies_inside(tmp_path: Path, write_tiff: WriteTiff) -> None:
         # and it is nearly the whole tile: grid convergence (about 0.35 deg here) costs a few px
         col, row = tile.latlon_to_pixel(np.array([lat1, lat0]), np.array([lon0, lon1]))
         assert max(col[0], row[0], tile.width - 1 - col[1], tile.height - 1 - row[1]) < 0.01 * tile.width
+
+
+def test_twelve_bit_imagery_spans_the_gray_levels(tmp_path: Path) -> None:
+    import rasterio
+
+    values = np.linspace(0, 4095, 64 * 64).round().astype(np.uint16).reshape(1, 64, 64)
+    path = tmp_path / "twelve.tif"
+    profile = {"driver": "GTiff", "width": 64, "height": 64, "count": 1, "dtype": "uint16", "crs": "EPSG:31983"}
+    with rasterio.open(path, "w", transform=Affine(1, 0, 420_000, 0, -1, 7_434_000), **profile) as dst:
+        dst.write(values)
+    with MapTile.open(path) as tile:
+        gray = tile.read_all()[..., 0]
+        # scaled by 4095 (12 bits, the fewest holding the largest value), not by 65535 (0..16)
+        assert gray.max() == 255 and len(np.unique(gray)) == 256
+        np.testing.assert_array_equal(gray, np.round(values[0] * (255.0 / 4095.0)).astype(np.uint8))

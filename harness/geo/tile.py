@@ -19,7 +19,7 @@ import pyproj
 import rasterio
 from affine import Affine
 from pyproj.exceptions import CRSError
-from rasterio.enums import Resampling
+from rasterio.enums import MaskFlags, Resampling
 from rasterio.errors import NotGeoreferencedWarning, RasterioIOError
 from rasterio.windows import Window
 
@@ -44,7 +44,12 @@ class MapTile:
         self._to_wgs84 = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
         self._from_wgs84 = pyproj.Transformer.from_crs("EPSG:4326", crs, always_xy=True)
         self.gsd_m = self._ground_sample_distance()
+        self._bands = [1, 2, 3] if dataset.count >= 3 else [1]
+        flags = [dataset.mask_flag_enums[b - 1] for b in self._bands]
+        self._has_mask = dataset.count == 4 or any(f != [MaskFlags.all_valid] for f in flags)
+        self._full_scale = 255.0 if np.dtype(dataset.dtypes[0]) == np.uint8 else self._stored_full_scale()
         self._pixels: np.ndarray | None = None
+        self._valid: np.ndarray | None = None  # uint8 0/1 (H, W) once loaded, on a masked tile
 
     @classmethod
     def open(cls, path: Path, crs: str | None = None) -> MapTile:
@@ -168,42 +173,119 @@ class MapTile:
         west, east = lon[[0, 3, 6]], lon[[1, 2, 7]]
         return float(south.max()), float(north.min()), float(west.max()), float(east.min())
 
+    @property
+    def has_mask(self) -> bool:
+        """True when some pixels may be invalid: the raster has a nodata value, an alpha band
+        (a 4th band, 0 = invalid) or an internal or external mask. Cheap (GDAL's mask flags)."""
+        return self._has_mask
+
     def read_window(
         self, col0: int, row0: int, width: int, height: int, out_shape: tuple[int, int] | None = None
     ) -> np.ndarray:
         """RGB uint8 pixels (H, W, 3) of the window starting at integer pixel (col0, row0).
 
         With ``out_shape = (h, w)`` the window is averaged down to that size while reading,
-        so a decimated view never loads the full-resolution block into Python.
+        so a decimated view of an unmasked tile never loads the full-resolution block into Python.
+        On a masked tile (:attr:`has_mask`) invalid pixels read as 0 and the average is taken over
+        the valid pixels only, so invalid pixels never darken valid ones; a cell with no valid pixel
+        reads 0 (its validity, :meth:`read_valid_window`, is 0). Such a decimated read decodes the
+        full-resolution block.
         """
-        if col0 < 0 or row0 < 0 or col0 + width > self.width or row0 + height > self.height:
-            raise ValueError(
-                f"window ({col0}, {row0}, {width}x{height}) is outside the {self.width}x{self.height} tile"
-            )
+        self._check_window(col0, row0, width, height)
+        shape = (height, width) if out_shape is None else out_shape
+        resize = shape != (height, width)
         if self._pixels is not None:
             block = self._pixels[row0 : row0 + height, col0 : col0 + width]
-            if out_shape is None or out_shape == (height, width):
-                return block.copy()
-            return cv2.resize(block, (out_shape[1], out_shape[0]), interpolation=cv2.INTER_AREA)
-        bands = [1, 2, 3] if self._dataset.count >= 3 else [1]
-        shape = None if out_shape is None else (len(bands), out_shape[0], out_shape[1])
-        data = self._dataset.read(
-            bands, window=Window(col0, row0, width, height), out_shape=shape, resampling=Resampling.average
-        )
-        if data.dtype != np.uint8:
-            data = _to_uint8(data)
-        rgb = np.moveaxis(data, 0, -1)
-        return np.ascontiguousarray(np.repeat(rgb, 3, axis=2) if rgb.shape[2] == 1 else rgb)
+            if self._valid is None:
+                if not resize:
+                    return block.copy()
+                return cv2.resize(block, (shape[1], shape[0]), interpolation=cv2.INTER_AREA)
+            valid = self._valid[row0 : row0 + height, col0 : col0 + width]
+        elif not self._has_mask:
+            return self._read_rgb(Window(col0, row0, width, height), out_shape)
+        else:
+            window = Window(col0, row0, width, height)
+            valid = self._read_valid(window)
+            block = self._read_rgb(window, None) * valid[..., None]
+        if not resize:
+            return block.copy()
+        return _average_valid(block, valid, shape)
+
+    def read_valid_window(
+        self, col0: int, row0: int, width: int, height: int, out_shape: tuple[int, int] | None = None
+    ) -> np.ndarray:
+        """Fraction of valid pixels, float32 (H, W) in [0, 1], of the window at (col0, row0).
+
+        Averaged down to ``out_shape = (h, w)`` like :meth:`read_window` (area averaging of the
+        0/1 validity of the full-resolution pixels); all ones on a tile without a mask.
+        """
+        self._check_window(col0, row0, width, height)
+        shape = (height, width) if out_shape is None else out_shape
+        if not self._has_mask:
+            return np.ones(shape, np.float32)
+        if self._valid is not None:
+            valid = self._valid[row0 : row0 + height, col0 : col0 + width]
+        else:
+            valid = self._read_valid(Window(col0, row0, width, height))
+        fraction = valid.astype(np.float32)
+        if shape == (height, width):
+            return fraction
+        return np.asarray(cv2.resize(fraction, (shape[1], shape[0]), interpolation=cv2.INTER_AREA))
 
     def read_all(self) -> np.ndarray:
         """The whole tile as RGB uint8 (H, W, 3) (a copy when the tile is loaded)."""
         return self.read_window(0, 0, self.width, self.height)
 
+    def read_all_valid(self) -> np.ndarray:
+        """Validity of the whole tile, float32 (H, W) of 0 and 1 (see :meth:`read_valid_window`)."""
+        return self.read_valid_window(0, 0, self.width, self.height)
+
     def load(self) -> None:
-        """Decode the whole tile into memory once; later window reads slice it (and average with
-        OpenCV's area interpolation instead of GDAL's) instead of decoding blocks again."""
+        """Decode the whole tile (and its validity, on a masked tile) into memory once; later window
+        reads slice it (and average with OpenCV's area interpolation instead of GDAL's) instead of
+        decoding blocks again."""
         if self._pixels is None:
+            if self._has_mask:
+                self._valid = self._read_valid(None)
             self._pixels = self.read_all()
+
+    def _check_window(self, col0: int, row0: int, width: int, height: int) -> None:
+        if col0 < 0 or row0 < 0 or col0 + width > self.width or row0 + height > self.height:
+            raise ValueError(
+                f"window ({col0}, {row0}, {width}x{height}) is outside the {self.width}x{self.height} tile"
+            )
+
+    def _read_rgb(self, window: Window | None, out_shape: tuple[int, int] | None) -> np.ndarray:
+        """RGB uint8 (H, W, 3) of a window read by GDAL (averaged to ``out_shape``, mask ignored)."""
+        shape = None if out_shape is None else (len(self._bands), out_shape[0], out_shape[1])
+        data = self._dataset.read(self._bands, window=window, out_shape=shape, resampling=Resampling.average)
+        if data.dtype != np.uint8:
+            data = _to_uint8(data, self._full_scale)
+        rgb = np.moveaxis(data, 0, -1)
+        return np.ascontiguousarray(np.repeat(rgb, 3, axis=2) if rgb.shape[2] == 1 else rgb)
+
+    def _read_valid(self, window: Window | None) -> np.ndarray:
+        """Validity uint8 (H, W) of 0 and 1 at full resolution: GDAL's dataset mask (nodata, a
+        declared alpha band, an internal or external mask) and, for 4 bands, band 4 non-zero."""
+        valid = self._dataset.dataset_mask(window=window) != 0
+        if self._dataset.count == 4:
+            valid &= self._dataset.read(4, window=window) != 0
+        return valid.astype(np.uint8)
+
+    def _stored_full_scale(self) -> float:
+        """Full-scale value of a wider-than-8-bit raster: 2**bits - 1, with ``bits`` from the
+        band's NBITS metadata or else the fewest bits holding the largest valid value (at least 8),
+        so 12-bit imagery stored in 16 bits spans 0..255 instead of 0..15."""
+        nbits = self._dataset.tags(1, ns="IMAGE_STRUCTURE").get("NBITS")
+        if nbits is not None:
+            return float(2 ** int(nbits) - 1)
+        top = 0
+        for _, window in self._dataset.block_windows(1):
+            data = self._dataset.read(self._bands, window=window)
+            if self._has_mask:
+                data = data * self._read_valid(window)[None]
+            top = max(top, int(data.max()))
+        return float(2 ** max(8, top.bit_length()) - 1)
 
     def __repr__(self) -> str:
         epsg = self.crs.to_epsg()
@@ -223,6 +305,17 @@ def _resolve_crs(text: str, what: str) -> pyproj.CRS:
     return crs
 
 
-def _to_uint8(data: np.ndarray) -> np.ndarray:
-    """Scale an unsigned-integer raster of any width to 0..255 by its type's full range."""
-    return (data.astype(np.float64) * (255.0 / np.iinfo(data.dtype).max)).round().astype(np.uint8)
+def _to_uint8(data: np.ndarray, full_scale: float) -> np.ndarray:
+    """Scale unsigned-integer pixels to 0..255, ``full_scale`` mapping to 255 (clipped above)."""
+    return np.clip(data.astype(np.float64) * (255.0 / full_scale), 0.0, 255.0).round().astype(np.uint8)
+
+
+def _average_valid(block: np.ndarray, valid: np.ndarray, out_shape: tuple[int, int]) -> np.ndarray:
+    """RGB uint8 ``block`` (H, W, 3) area-averaged to ``out_shape`` over its ``valid`` (H, W) 0/1
+    pixels only; cells with no valid pixel are 0."""
+    dsize = (out_shape[1], out_shape[0])
+    weight = valid.astype(np.float32)
+    total = cv2.resize(block.astype(np.float32) * weight[..., None], dsize, interpolation=cv2.INTER_AREA)
+    count = cv2.resize(weight, dsize, interpolation=cv2.INTER_AREA)[..., None]
+    mean = np.where(count > 1e-6, total / np.maximum(count, 1e-6), 0.0)
+    return np.asarray(np.clip(mean, 0.0, 255.0).round(), dtype=np.uint8)

@@ -35,6 +35,10 @@ from harness.vision.preprocess import to_gray
 __all__ = [
     "MatchingGrid",
     "MapEdges",
+    "MAX_MASKED_FRACTION",
+    "grid_validity",
+    "frame_validity",
+    "masked_footprint_reason",
     "AvlConfig",
     "AvlFix",
     "AvlPipeline",
@@ -45,6 +49,8 @@ __all__ = [
 
 _GRID_STEPS = 5
 _MAX_TEMPLATE_PX = 4096  # a footprint larger than this (very oblique view) is not matched
+_WHOLE_CELL = 0.999  # a decimated validity at least this is a wholly valid grid cell (area-average round-off)
+MAX_MASKED_FRACTION = 0.5  # a footprint more masked than this (frame or map) gives no fix
 
 
 def decimate(map_gray: np.ndarray, factor: int) -> np.ndarray:
@@ -62,11 +68,16 @@ def matching_decimation(camera_gsd_m: float, map_gsd_m: float) -> int:
 
 @dataclass(frozen=True)
 class MatchingGrid:
-    """The reference map in gray on the matching grid, ready to be segmented by each detector."""
+    """The reference map in gray on the matching grid, ready to be segmented by each detector.
+
+    ``valid``: uint8 0/1 on the grid, 1 where the whole grid cell is valid imagery (no nodata,
+    alpha-transparent or masked map pixel contributes to it); None when every map pixel is valid.
+    """
 
     gray: np.ndarray
     decimation: int
     footprint_px: int  # about one camera footprint across, in grid pixels
+    valid: np.ndarray | None = None
 
     @classmethod
     def for_camera(cls, tile: MapTile, camera: CameraModel, height_m: float) -> MatchingGrid:
@@ -74,11 +85,13 @@ class MatchingGrid:
         decimation = matching_decimation(camera.nadir_gsd_m(height_m), tile.gsd_m)
         width_m, height_px_m = camera.nadir_footprint_m(height_m)
         footprint_px = round(math.sqrt(width_m * height_px_m) / (tile.gsd_m * decimation))
-        return cls(decimate(to_gray(tile.read_all()), decimation), decimation, footprint_px)
+        gray = decimate(to_gray(tile.read_all()), decimation)
+        valid = grid_validity(tile.read_all_valid(), decimation) if tile.has_mask else None
+        return cls(gray, decimation, footprint_px, valid)
 
     def segment(self, detector: EdgeDetector) -> MapEdges:
         """The map segmented by ``detector`` on this grid."""
-        return MapEdges.segment(self.gray, detector, self.decimation, self.footprint_px)
+        return MapEdges.segment(self.gray, detector, self.decimation, self.footprint_px, self.valid)
 
 
 @dataclass
@@ -86,25 +99,101 @@ class MapEdges:
     """The reference map segmented once by one detector, on the matching grid (binary uint8).
 
     Grid pixel ``(c, r)`` covers map pixels ``k c .. k c + k - 1`` (k = ``decimation``).
+    ``valid``: the grid's validity (uint8 0/1, see :class:`MatchingGrid`) or None (all valid); the
+    edges are 0 outside it and within :data:`~harness.vision.edges.base.MASK_RIM_PX` of it.
     """
 
     detector: str
     edges: np.ndarray
     decimation: int
     seconds: float
+    valid: np.ndarray | None = None
 
     @classmethod
     def segment(
-        cls, grid_gray: np.ndarray, detector: EdgeDetector, decimation: int = 1, footprint_px: int = 1024
+        cls,
+        grid_gray: np.ndarray,
+        detector: EdgeDetector,
+        decimation: int = 1,
+        footprint_px: int = 1024,
+        valid: np.ndarray | None = None,
     ) -> MapEdges:
         """Segment the whole map, already decimated to the matching grid (gray (H, W) uint8).
 
         ``footprint_px``: about a camera footprint on the grid; binarising detectors take Otsu
         levels local to blocks this wide, so map and frame are split by comparable thresholds.
+        ``valid`` (uint8 0/1 (H, W) or None): the grid's valid pixels; thresholds come from them
+        only and edges are 0 outside them and on their rim, as for a frame's footprint.
         """
         start = time.perf_counter()
-        edges = detector.segment_map(grid_gray, footprint_px)
-        return cls(detector.name, edges, decimation, time.perf_counter() - start)
+        edges = detector.segment_map(grid_gray, footprint_px, valid)
+        return cls(detector.name, edges, decimation, time.perf_counter() - start, valid)
+
+
+def grid_validity(valid: np.ndarray, factor: int) -> np.ndarray:
+    """Validity uint8 0/1 on the grid decimated by ``factor`` (as :func:`decimate` does) of a map's
+    validity (H, W) in [0, 1]: 1 only where every map pixel of the grid cell is valid."""
+    return (decimate(valid.astype(np.float32), factor) >= _WHOLE_CELL).astype(np.uint8)
+
+
+def frame_validity(
+    footprint: np.ndarray,
+    frame_mask: np.ndarray | None,
+    model: CameraModel,
+    pose: TrajectoryPoint,
+    tile: MapTile,
+    enu: EnuFrame,
+    decimation: int = 1,
+) -> np.ndarray:
+    """Validity uint8 0/1 of an orthorectified frame on the matching grid: its ``footprint`` (the
+    mask :func:`orthorectify` returns) AND the camera's own ``frame_mask`` (uint8 (H, W) in image
+    pixels, 1 valid; None when all valid) warped the same way.
+
+    The frame mask goes through :func:`orthorectify` like the image (bilinear) and is kept where it
+    is at least one half: nearest-neighbour warping but for ties on the mask's border.
+    """
+    if frame_mask is None:
+        return footprint
+    rectified = orthorectify(frame_mask.astype(np.uint8) * 255, model, pose, tile, enu, decimation)
+    if rectified is None:
+        raise ValueError("the frame mask cannot be orthorectified where its frame was")
+    return footprint & (rectified[0] >= 128).astype(np.uint8)
+
+
+def masked_footprint_reason(
+    footprint: np.ndarray, validity: np.ndarray, map_valid: np.ndarray | None, col0: int, row0: int
+) -> str | None:
+    """The no-fix reason of a frame whose footprint is mostly masked, or None.
+
+    ``footprint``: the orthorectified footprint (uint8 0/1, template grid); ``validity``: the
+    frame's validity on the same grid (:func:`frame_validity`); ``map_valid``: the grid's validity
+    (:attr:`MapEdges.valid`, None when all valid), looked up under the predicted footprint whose
+    top-left grid pixel is (``col0``, ``row0``). A footprint pixel is invalid when masked in the
+    frame or on the map; footprint pixels off the map are not counted (the search handles them).
+    Reason when more than :data:`MAX_MASKED_FRACTION` of the counted pixels are invalid:
+    ``"footprint mostly masked (xx % invalid)"``.
+    """
+    usable = validity.astype(bool)
+    counted = footprint.astype(bool)
+    if map_valid is not None:
+        on_map = np.zeros(footprint.shape, bool)
+        valid_under = np.zeros(footprint.shape, bool)
+        r0, c0 = max(row0, 0), max(col0, 0)
+        r1 = min(row0 + footprint.shape[0], map_valid.shape[0])
+        c1 = min(col0 + footprint.shape[1], map_valid.shape[1])
+        if r1 > r0 and c1 > c0:
+            inner = (slice(r0 - row0, r1 - row0), slice(c0 - col0, c1 - col0))
+            on_map[inner] = True
+            valid_under[inner] = map_valid[r0:r1, c0:c1] != 0
+        counted &= on_map
+        usable &= valid_under
+    n = np.count_nonzero(counted)
+    if n == 0:
+        return None
+    invalid = 1.0 - np.count_nonzero(usable & counted) / n
+    if invalid <= MAX_MASKED_FRACTION:
+        return None
+    return f"footprint mostly masked ({100.0 * invalid:.0f} % invalid)"
 
 
 @dataclass(frozen=True)
@@ -117,7 +206,7 @@ class AvlConfig:
     # Attitude uncertainty projected to the ground, (h sigma_tilt)^2. 0 when a filter consumes the fix:
     # it models the attitude error in the fix's Jacobian instead.
     tilt_sigma_rad: float = 0.005
-    map_sigma_m: float = 1.0  # georeferencing error of the map
+    map_sigma_m: float = 1.0  # georeferencing error of the map relative to the imagery seen (1 sigma, m)
 
 
 @dataclass(frozen=True)
@@ -152,13 +241,15 @@ def orthorectify(
 ) -> tuple[np.ndarray, np.ndarray, tuple[int, int]] | None:
     """Warp a frame onto the tile's pixel grid decimated by ``decimation``, as seen from ``pose``.
 
+    The camera is calibrated: the raw frame is first undistorted with the model's lens (a cached
+    remap onto the pinhole image of the same K), which the ground homography then maps.
     Returns (north-up image, validity mask uint8 0/1, (col0, row0) of its top-left grid pixel),
     or None when the view reaches the horizon or its footprint is implausibly large.
     """
     grid = model.grid_px(_GRID_STEPS)
     camera_enu = enu.from_geodetic(np.array(pose.lat_rad), np.array(pose.lon_rad), np.array(pose.alt_m))
     ground_up = float(enu.from_geodetic(np.array(pose.lat_rad), np.array(pose.lon_rad), np.array(0.0))[..., 2])
-    ground = model.ground_points(grid, camera_enu.reshape(3), pose.rpy_rad, ground_up)
+    ground = model.ground_points(grid, camera_enu.reshape(3), pose.rpy_rad, ground_up, raw=False)
     if not np.all(np.isfinite(ground)):
         return None
     lat, lon, _ = enu.to_geodetic(ground)
@@ -172,9 +263,9 @@ def orthorectify(
     image_to_tile, _ = cv2.findHomography(grid, np.column_stack([col, row]))
     to_template = np.array([[1.0, 0.0, -lo[0]], [0.0, 1.0, -lo[1]], [0.0, 0.0, 1.0]]) @ image_to_tile
     dsize = (int(size[0]), int(size[1]))
-    warped = cv2.warpPerspective(image, to_template, dsize, flags=cv2.INTER_LINEAR, borderValue=0)
-    ones = np.ones(image.shape[:2], np.uint8)
-    mask = cv2.warpPerspective(ones, to_template, dsize, flags=cv2.INTER_NEAREST, borderValue=0)
+    warped = cv2.warpPerspective(model.undistort(image), to_template, dsize, flags=cv2.INTER_LINEAR, borderValue=0)
+    seen = model.undistorted_valid()
+    mask = cv2.warpPerspective(seen, to_template, dsize, flags=cv2.INTER_NEAREST, borderValue=0)
     return warped, mask, (int(lo[0]), int(lo[1]))
 
 
@@ -236,7 +327,13 @@ class AvlPipeline:
         stage["orthorectify"] = time.perf_counter() - t
         if rectified is None:
             return self._no_fix(frame, "view too oblique to orthorectify", started, stage)
-        warped, mask, (col0, row0) = rectified
+        warped, footprint, (col0, row0) = rectified
+        mask = frame_validity(
+            footprint, frame.mask, self.camera, estimate, self.tile, self.enu, self.map_edges.decimation
+        )
+        masked = masked_footprint_reason(footprint, mask, self.map_edges.valid, col0, row0)
+        if masked is not None:
+            return self._no_fix(frame, masked, started, stage)
 
         t = time.perf_counter()
         gray = to_gray(warped)
@@ -254,7 +351,9 @@ class AvlPipeline:
         if window is None:
             stage["correlate"] = time.perf_counter() - t
             return self._no_fix(frame, "search window outside the map", started, stage)
-        result = match(self.map_edges.edges, template, mask, window, col0, row0, self.config.match)
+        result = match(
+            self.map_edges.edges, template, mask, window, col0, row0, self.config.match, map_valid=self.map_edges.valid
+        )
         stage["correlate"] = time.perf_counter() - t
 
         # The aircraft sits where the estimate put it, moved by the shift that aligned the views.

@@ -40,7 +40,16 @@ from typing import Literal, get_args
 import cv2
 import numpy as np
 
-__all__ = ["Matcher", "MATCHERS", "SearchWindow", "search_window", "MatchResult", "MatchConfig", "match"]
+__all__ = [
+    "Matcher",
+    "MATCHERS",
+    "MIN_VALID_OVERLAP",
+    "SearchWindow",
+    "search_window",
+    "MatchResult",
+    "MatchConfig",
+    "match",
+]
 
 Matcher = Literal["ccorr", "ncc"]
 MATCHERS: tuple[Matcher, ...] = get_args(Matcher)
@@ -53,6 +62,10 @@ _DEFAULT_MIN_PEAK: dict[str, float] = {"ccorr": 0.25, "ncc": 0.05}
 _PIXEL_VAR_PX2 = 1.0 / 12.0
 
 _NEIGHBOURS = np.ones((3, 3), np.uint8)
+
+# With a map validity mask: positions where less than this fraction of the template's mask lies on
+# valid map score 0 (too little overlap to grade, and they must not be the peak).
+MIN_VALID_OVERLAP = 0.5
 
 
 @dataclass(frozen=True)
@@ -188,6 +201,8 @@ def match(
     predicted_col: float,
     predicted_row: float,
     config: MatchConfig,
+    *,
+    map_valid: np.ndarray | None = None,
 ) -> MatchResult:
     """Correlate the template inside ``window`` of the map and locate, grade and reject its peak.
 
@@ -198,6 +213,12 @@ def match(
 
     ``predicted_col``, ``predicted_row``: the predicted map position (px) of the template's top-left
     corner, only used for ``shift_px``.
+
+    ``map_valid`` (uint8 0/1 (H, W) like ``map_edges``, or None for all valid): where the map holds
+    real imagery (nodata, alpha or masked pixels are 0). Scores then use only the pixels valid in
+    both the template mask and the map, and positions whose valid overlap is under
+    :data:`MIN_VALID_OVERLAP` of the template's mask score 0 (see :func:`_score_surface`). A window
+    wholly valid costs nothing more than no mask.
 
     Peak: the integer maximum of the score surface, refined by one Newton step on the quadratic
     through its 3 x 3 neighbourhood (central differences, gradient ``g`` and Hessian ``H`` with the
@@ -236,12 +257,15 @@ def match(
         (map_edges, "map_edges"),
         (template_edges, "template_edges"),
         (template_mask, "template_mask"),
+        (map_valid, "map_valid"),
     ):
         if image is not None and (image.dtype != np.uint8 or image.ndim != 2):
             raise ValueError(f"{name} must be a 2-D uint8 array, got {image.dtype} with shape {image.shape}")
     mask = np.ones(template_edges.shape, bool) if template_mask is None else template_mask != 0
     if mask.shape != template_edges.shape:
         raise ValueError(f"template_mask shape {mask.shape} differs from template shape {template_edges.shape}")
+    if map_valid is not None and map_valid.shape != map_edges.shape:
+        raise ValueError(f"map_valid shape {map_valid.shape} differs from map shape {map_edges.shape}")
     _check_window(window, template_edges.shape, map_edges.shape)
     template = (template_edges != 0) & mask
     n_edges = int(np.count_nonzero(template))
@@ -262,7 +286,13 @@ def match(
         )
     rows = slice(window.row0, window.row0 + window.height)
     cols = slice(window.col0, window.col0 + window.width)
-    surface = _score_surface(map_edges[rows, cols] != 0, template, mask, n_edges, config.matcher)
+    patch = map_edges[rows, cols] != 0
+    valid = None if map_valid is None else map_valid[rows, cols] != 0
+    if valid is not None and valid.all():
+        valid = None  # the exact no-mask scores, without the extra transforms
+    if valid is not None:
+        patch &= valid
+    surface = _score_surface(patch, template, mask, n_edges, config.matcher, valid)
 
     _, peak, _, (i_col, i_row) = cv2.minMaxLoc(surface)
     ratio = _peak_ratio(surface, i_col, i_row, peak, config.exclusion_px)
@@ -320,7 +350,12 @@ def _check_window(window: SearchWindow, template_shape: tuple[int, ...], map_sha
 
 
 def _score_surface(
-    patch: np.ndarray, template: np.ndarray, mask: np.ndarray, n_edges: int, matcher: Matcher
+    patch: np.ndarray,
+    template: np.ndarray,
+    mask: np.ndarray,
+    n_edges: int,
+    matcher: Matcher,
+    valid: np.ndarray | None = None,
 ) -> np.ndarray:
     """Score (float32) of every top-left position of the template inside the map patch (booleans).
 
@@ -328,18 +363,43 @@ def _score_surface(
     correlation of T and I over the mask, as ``TM_CCOEFF_NORMED`` with ``mask``; 0 where the map patch
     (or the template) is constant under the mask. With k = sum(M I) (= sum(M I^2), binary) and n the
     mask's pixels: r = (n sum(T I) - n_edges k) / sqrt(n_edges (n - n_edges) k (n - k)).
+
+    ``valid`` (booleans, the patch's shape, or None for all valid): the map's valid pixels; ``patch``
+    is already False outside it. Every sum then runs over the pixels valid in both the mask and the
+    map, so at each position n = sum(M V) and n_edges = sum(T V) are correlations too (two more
+    products and one more transform), "ccorr" is the fraction of the template edges on valid map that
+    hit a map edge, and positions where n is below :data:`MIN_VALID_OVERLAP` of the mask score 0.
     """
     dft_shape = (cv2.getOptimalDFTSize(patch.shape[0]), cv2.getOptimalDFTSize(patch.shape[1]))
     out_shape = (patch.shape[0] - template.shape[0] + 1, patch.shape[1] - template.shape[1] + 1)
     patch_spectrum = _spectrum(patch, dft_shape)
-    hits = _correlate(patch_spectrum, template, out_shape)
+    template_spectrum = _spectrum(template, dft_shape)
+    hits = _correlate(patch_spectrum, template_spectrum, out_shape)
+    n_mask = float(np.count_nonzero(mask))
+    if valid is None:
+        if matcher == "ccorr":
+            return hits / np.float32(n_edges)
+        k = _correlate(patch_spectrum, _spectrum(mask, dft_shape), out_shape)
+        return _pearson(hits, k, n_mask, n_edges)
+    valid_spectrum = _spectrum(valid, dft_shape)
+    mask_spectrum = _spectrum(mask, dft_shape)
+    n = _correlate(valid_spectrum, mask_spectrum, out_shape)
+    edges_on_valid = _correlate(valid_spectrum, template_spectrum, out_shape)
+    enough = n >= MIN_VALID_OVERLAP * n_mask
     if matcher == "ccorr":
-        return hits / np.float32(n_edges)
-    n = float(np.count_nonzero(mask))
-    k = _correlate(patch_spectrum, mask, out_shape)
+        fraction = np.zeros(out_shape, np.float32)
+        np.divide(hits, edges_on_valid, out=fraction, where=enough & (edges_on_valid > 0.0))
+        return fraction
+    k = _correlate(patch_spectrum, mask_spectrum, out_shape)
+    return np.where(enough, _pearson(hits, k, n, edges_on_valid), np.float32(0.0))
+
+
+def _pearson(hits: np.ndarray, k: np.ndarray, n: float | np.ndarray, n_edges: float | np.ndarray) -> np.ndarray:
+    """Pearson's r (float32) of binary T and I from the counts sum(T I), sum(M I), sum(M), sum(T);
+    0 where either image is constant (formula in :func:`_score_surface`)."""
     variance = k * (n - k)  # exactly 0 where k is 0 or n: both factors are exact integers
     variance *= n_edges * (n - n_edges)
-    coefficient = np.zeros(out_shape, np.float32)
+    coefficient = np.zeros(hits.shape, np.float32)
     np.divide(n * hits - n_edges * k, np.sqrt(variance), out=coefficient, where=variance > 0.0)
     return coefficient
 
@@ -351,15 +411,16 @@ def _spectrum(image: np.ndarray, dft_shape: tuple[int, ...]) -> np.ndarray:
     return cv2.dft(padded, nonzeroRows=image.shape[0])
 
 
-def _correlate(patch_spectrum: np.ndarray, kernel: np.ndarray, out_shape: tuple[int, int]) -> np.ndarray:
+def _correlate(patch_spectrum: np.ndarray, kernel_spectrum: np.ndarray, out_shape: tuple[int, int]) -> np.ndarray:
     """``c[i, j] = sum_xy kernel[y, x] * patch[i + y, j + x]`` for every valid (i, j): exact counts, float32.
 
-    Circular correlation through the DFT; no wrap-around reaches the valid positions because the
-    padded size is at least the patch's. Inputs are binary, so ``c`` is an integer (exact in float32
-    below 2^24): rounding removes the transforms' round-off (below 0.1 even for half-full
-    1300 x 1500 patches).
+    Both arguments are :func:`_spectrum` of boolean images padded to the same size. Circular
+    correlation through the DFT; no wrap-around reaches the valid positions because the padded size
+    is at least the patch's. Inputs are binary, so ``c`` is an integer (exact in float32 below
+    2^24): rounding removes the transforms' round-off (below 0.1 even for half-full 1300 x 1500
+    patches).
     """
-    product = cv2.mulSpectrums(patch_spectrum, _spectrum(kernel, patch_spectrum.shape), 0, conjB=True)
+    product = cv2.mulSpectrums(patch_spectrum, kernel_spectrum, 0, conjB=True)
     full = cv2.idft(product, flags=cv2.DFT_REAL_OUTPUT | cv2.DFT_SCALE, nonzeroRows=out_shape[0])
     return np.rint(full[: out_shape[0], : out_shape[1]])
 

@@ -41,8 +41,12 @@ class EdgeDetector(Protocol):
         """Binary edges (H, W) uint8 of ``gray``; 0 wherever ``mask`` (uint8/bool) is 0."""
         ...
 
-    def segment_map(self, gray: np.ndarray, block_px: int) -> np.ndarray:
-        """Binary edges of a whole map; thresholds may follow blocks of ``block_px`` (a footprint across)."""
+    def segment_map(self, gray: np.ndarray, block_px: int, mask: np.ndarray | None = None) -> np.ndarray:
+        """Binary edges of a whole map; thresholds may follow blocks of ``block_px`` (a footprint across).
+
+        ``mask`` (uint8/bool, nonzero valid): the map's valid pixels; as in :meth:`detect`, the
+        thresholds come from the valid pixels less their rim and the edges are 0 outside them.
+        """
         ...
 
 
@@ -79,9 +83,12 @@ class WindowDetector:
         level_mask = None if mask is None else inner_mask(mask)
         return restrict_to_mask(apply_truth_table(binarise(gray, level_mask), self.truth_table), mask)
 
-    def segment_map(self, gray: np.ndarray, block_px: int) -> np.ndarray:
-        """Edges of a whole map, binarised with Otsu levels local to ``block_px`` blocks."""
-        return apply_truth_table(binarise(gray, block_px=block_px), self.truth_table)
+    def segment_map(self, gray: np.ndarray, block_px: int, mask: np.ndarray | None = None) -> np.ndarray:
+        """Edges of a whole map, binarised with Otsu levels local to ``block_px`` blocks (of the
+        pixels inside the inner ``mask``), 0 outside the inner mask."""
+        level_mask = None if mask is None else inner_mask(mask)
+        binary = binarise(gray, level_mask, block_px=block_px)
+        return restrict_to_mask(apply_truth_table(binary, self.truth_table), mask)
 
     def detect_directly(self, gray: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         """Edges by evaluating the classifier on every window (slow reference path)."""

@@ -31,10 +31,11 @@ class CannyDetector:
         edges = cv2.Canny(smooth, 0.5 * high, high, L2gradient=True)
         return restrict_to_mask((edges > 0).astype(np.uint8), mask)
 
-    def segment_map(self, gray: np.ndarray, block_px: int) -> np.ndarray:
-        """Edges of a whole map with the image-wide threshold (hysteresis needs one level)."""
+    def segment_map(self, gray: np.ndarray, block_px: int, mask: np.ndarray | None = None) -> np.ndarray:
+        """Edges of a whole map with the image-wide threshold (hysteresis needs one level), taken
+        from the valid pixels of ``mask`` as in :meth:`detect`."""
         del block_px
-        return self.detect(gray)
+        return self.detect(gray, mask)
 
 
 SPEC = register(

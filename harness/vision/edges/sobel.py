@@ -44,10 +44,11 @@ class SobelDetector:
             return np.zeros_like(gray, dtype=np.uint8)
         return restrict_to_mask((magnitude > level).astype(np.uint8), mask)
 
-    def segment_map(self, gray: np.ndarray, block_px: int) -> np.ndarray:
-        """Edges of a whole map with the image-wide threshold."""
+    def segment_map(self, gray: np.ndarray, block_px: int, mask: np.ndarray | None = None) -> np.ndarray:
+        """Edges of a whole map with the image-wide threshold, taken from the valid pixels of
+        ``mask`` as in :meth:`detect`."""
         del block_px
-        return self.detect(gray)
+        return self.detect(gray, mask)
 
 
 SPEC = register(DetectorSpec("sobel", "OpenCV Sobel magnitude, Otsu threshold on the magnitude", SobelDetector))
