@@ -210,31 +210,29 @@ def train(
 
 @app.command()
 def accuracy(
-    scenario: Annotated[Path, typer.Argument(help="Scenario whose flight and camera are used.")] = DEFAULT_SCENARIO,
+    scenarios: Annotated[
+        list[Path] | None,
+        typer.Argument(help="Scenarios whose flights and cameras are used (default: scenarios/default.toml)."),
+    ] = None,
     out: Annotated[Path, typer.Option("--out", help="Markdown file to write.")] = Path("results/avl_accuracy.md"),
 ) -> None:
     """Visual-fix accuracy with the TRUE pose as prior: every detector and matcher, level and banked frames,
-    same-imagery and other-season camera. Writes a Markdown table."""
+    the camera seeing the map's own pixels (the easy case) and each scenario's other imagery (the synthetic
+    other season, or its camera file of another date or sensor). Writes one Markdown table."""
+    from harness.eval.avl_accuracy import accuracy_markdown, accuracy_table, evaluate_accuracy
+    from harness.io.results import write_text_atomic
     from harness.scenario import load_scenario
 
-    loaded = load_scenario(scenario)
-    from harness.eval.avl_accuracy import accuracy_table, evaluate_accuracy
-    from harness.io.results import write_text_atomic
-
+    paths = scenarios or [DEFAULT_SCENARIO]
+    loaded = [load_scenario(p) for p in paths]  # all validate before any flight
+    rows = []
     with _err.status("flying and matching") as status:
-        rows = evaluate_accuracy(loaded, progress=lambda label: status.update(f"done: {label}"))
+        for scenario in loaded:
+            rows += evaluate_accuracy(scenario, progress=lambda label: status.update(f"done: {label}"))
     table = accuracy_table(rows)
     _print_table("visual-fix accuracy (true pose as prior)", table.columns, table.rows)
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(
-        out,
-        f"# Visual-fix accuracy with the true pose as prior\n\n"
-        f"Scenario `{scenario}` (hash {loaded.content_hash()}, seed {loaded.seed}). "
-        f"Regenerate with `harness accuracy {scenario}`.\n\n"
-        "Pixels are reference-map pixels; 'level' frames have |roll| and |pitch| under 5 degrees, "
-        "'banked' the rest (turns). 'other-season' is the co-registered synthetic tile of another season.\n\n"
-        f"{table.to_markdown()}",
-    )
+    write_text_atomic(out, accuracy_markdown(loaded, paths, table))
     _out.print(f"written to [bold]{out}[/]")
 
 

@@ -94,6 +94,7 @@ class MissionResult:
     clock: StageClock
     map_path: Path
     map_crs: str | None
+    camera_boresight_body: tuple[float, float, float] = (0.0, 0.0, 1.0)  # unit optical axis, body axes
 
     @property
     def vision_runs(self) -> list[NavRun]:
@@ -198,7 +199,8 @@ def run_mission(scenario: Scenario, progress: Progress | None = None) -> Mission
                 sortie.tiles.reference,
                 sortie.enu,
                 sortie.camera,
-                AvlConfig(MatchConfig(spec.matcher), tilt_sigma_rad=0.0),  # the filter models attitude
+                # the filter models the attitude error; the map's registration error is the scenario's
+                AvlConfig(MatchConfig(spec.matcher), tilt_sigma_rad=0.0, map_sigma_m=scenario.map.registration_sigma_m),
             )
             with clock.stage(f"vision + fusion {spec.name}"):
                 runs.append(
@@ -224,6 +226,7 @@ def run_mission(scenario: Scenario, progress: Progress | None = None) -> Mission
         clock,
         sortie.tiles.reference.path,
         scenario.map.crs,
+        sortie.camera.boresight_body(),
     )
 
 

@@ -14,12 +14,13 @@ applies it at the capture time (buffered replay).
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from harness.flight.trajectory import Trajectory, TrajectoryPoint
 from harness.fusion.ekf import (
+    ErrorTerm,
     FilterConfig,
     Measurement,
     NavSolution,
@@ -36,6 +37,7 @@ from harness.sensors.gnss.receiver import GnssEpoch
 from harness.sensors.gnss.setup import receiver_inputs, simulate_gnss
 from harness.sensors.imu import ImuData, simulate_imu
 from harness.vision.avl import AvlFix, AvlPipeline
+from harness.vision.integrity import FixCorroborator
 
 __all__ = [
     "Sensors",
@@ -47,6 +49,7 @@ __all__ = [
     "horizontal_errors_m",
     "frame_windows",
     "vision_measurement",
+    "FixDecision",
 ]
 
 _OUTPUT_RATE_HZ = 10.0
@@ -90,18 +93,38 @@ def simulate_sensors(
 
 
 def gnss_measurements(epochs: list[GnssEpoch]) -> list[Measurement]:
-    """Position (and velocity, when finite) measurements of the valid epochs."""
+    """Position and velocity measurements of the valid epochs, with the receiver's own error model.
+
+    Position: the white (tracking) covariance, and one error term per tracked link and
+    Gauss-Markov budget term (the filter keeps them as states); velocity: the Doppler fix's
+    covariance.
+    """
     out = []
     for e in epochs:
         if not e.valid:
             continue
-        out.append(Measurement(e.t_s, e.t_s, "gnss", np.array([e.lat_rad, e.lon_rad, e.alt_m]), e.cov_ned_m2))
-        if np.all(np.isfinite(e.v_ned_mps)):
-            out.append(Measurement(e.t_s, e.t_s, "gnss_vel", e.v_ned_mps, np.eye(3) * _GNSS_VEL_VAR))
+        errors = tuple(
+            ErrorTerm(key, tau, gain)
+            for key, tau, gain in zip(e.error_keys, e.error_tau_s, e.error_gain_ned_m, strict=True)
+        )
+        position = np.array([e.lat_rad, e.lon_rad, e.alt_m])
+        out.append(Measurement(e.t_s, e.t_s, "gnss", position, e.cov_white_ned_m2, errors=errors))
+        out.append(Measurement(e.t_s, e.t_s, "gnss_vel", e.v_ned_mps, e.cov_vel_ned_m2))
     return out
 
 
-_GNSS_VEL_VAR = 0.1**2  # (m/s)^2, the receiver's Doppler velocity noise with margin
+@dataclass(frozen=True)
+class FixDecision:
+    """What became of one frame's fix: ``stage`` that decided ("frame", "matcher", "corroboration" or
+    "filter"), whether the filter ``used`` it, and the reason ("" for a fix the filter applied after its
+    gate, else the matcher's, the corroboration's or the filter's reason, e.g. "gated (NIS ...)").
+    ``pose_used``: the estimated pose the fix was computed with (at its capture time)."""
+
+    index: int
+    stage: str
+    used: bool
+    reason: str
+    pose_used: TrajectoryPoint
 
 
 @dataclass
@@ -114,6 +137,8 @@ class NavRun:
     latency_s: float  # the timing model's latency of one visual fix (0 for references)
     timing: str  # "software" / "rtl N9 (cycles x clock)" / "-"
     vision_wall_s: float  # wall time the vision pipeline itself took over the whole flight
+    decisions: list[FixDecision] = field(default_factory=list)  # one per fix, in frame order
+    grid_gsd_m: float = float("nan")  # pixel size of the matching grid (vision runs)
 
 
 def _filter_config(scenario: Scenario) -> FilterConfig:
@@ -176,6 +201,8 @@ def run_vision(
     for m in sensors.gnss_measurements():
         flt.add(m)
     fixes = []
+    pending: dict[int, FixDecision] = {}  # frame index -> decision before the filter's word
+    corroborator = FixCorroborator()
     wall = 0.0
     boresight = pipeline.camera.boresight_body()
     every = scenario.output.rerun_every
@@ -187,12 +214,42 @@ def run_vision(
         fix = pipeline.process(frame, estimate.pose, estimate.horizontal_sigma_m, keep_arrays=i % every == 0)
         wall += fix.latency_s
         fixes.append(fix)
-        if fix.accepted:
-            flt.add(vision_measurement(fix, latency_s, boresight, estimate.pose.rpy_rad))
+        if not fix.accepted:
+            stage = "frame" if not np.isfinite(fix.peak) else "matcher"
+            pending[fix.index] = FixDecision(fix.index, stage, False, fix.reason, estimate.pose)
+        else:
+            north_east = _fix_north_east(pipeline, fix)
+            corroborated, why = corroborator.check(
+                fix.t_capture_s,
+                north_east,
+                fix.covariance_m2[::-1, ::-1],
+                estimate.pose.v_ned_mps[0:2],
+                estimate.cov[3:5, 3:5],
+            )
+            if corroborated:
+                flt.add(vision_measurement(fix, latency_s, boresight, estimate.pose.rpy_rad))
+                pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)
+            else:
+                pending[fix.index] = FixDecision(fix.index, "corroboration", False, why, estimate.pose)
         if progress is not None:
             progress(i + 1, len(frames))
     flt.advance_to(flt.end_s)
-    return NavRun(name, flt.solution(), fixes, latency_s, timing, wall)
+    solution = flt.solution()
+    for record in solution.updates:
+        if record.kind == "vision":
+            index = int(record.extra["frame"])
+            used = record.accepted
+            reason = "" if record.reason == "accepted" else f"{record.reason} (NIS {record.nis:.3g})"
+            pending[index] = replace(pending[index], stage="filter", used=used, reason=reason)
+    decisions = [pending[f.index] for f in fixes]
+    grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
+    return NavRun(name, solution, fixes, latency_s, timing, wall, decisions, grid_gsd)
+
+
+def _fix_north_east(pipeline: AvlPipeline, fix: AvlFix) -> np.ndarray:
+    """The fix's position as local (north, east) metres in the pipeline's ENU frame."""
+    enu = pipeline.enu.from_geodetic(np.array(fix.lat_rad), np.array(fix.lon_rad), np.array(0.0)).reshape(3)
+    return np.array([enu[1], enu[0]])
 
 
 def horizontal_errors_m(solution: NavSolution, trajectory: Trajectory, enu: EnuFrame) -> np.ndarray:

@@ -100,6 +100,13 @@ class MapConfig(_Strict):
     camera_path: Path | None = Field(
         None, description="co-registered GeoTIFF the camera sees when camera_imagery = 'file'"
     )
+    registration_sigma_m: float = Field(
+        1.0,
+        ge=0.0,
+        le=100.0,
+        description="1-sigma horizontal error (m) of the map's georeference relative to the world the camera "
+        "sees (co-registration of two dates or sensors); added to every visual fix's covariance",
+    )
 
     _check_paths = field_validator("path", "camera_path")(_existing_file)
 
@@ -154,7 +161,8 @@ class FlightConfig(_Strict):
 
 
 class CameraConfig(_Strict):
-    """A pinhole camera looking down, rendered from the imagery at the true pose."""
+    """A downward camera rendered from the imagery at the true pose: a Brown-Conrady lens, its own
+    pixel sampling and optics blur, vignetting, auto exposure, white balance and sensor noise."""
 
     fov_deg: float = Field(60.0, ge=5.0, le=120.0, description="horizontal field of view, degrees")
     size_px: tuple[Annotated[int, Field(ge=32, le=4096)], Annotated[int, Field(ge=32, le=4096)]] = Field(
@@ -165,12 +173,61 @@ class CameraConfig(_Strict):
         (0.0, 0.0, 0.0),
         description="camera mounting [roll, pitch, yaw] relative to nadir-looking, degrees, each within +-45",
     )
-    exposure_s: float = Field(0.004, ge=1e-5, le=0.1, description="exposure time, s (sets motion blur)")
+    exposure_s: float = Field(
+        0.004,
+        ge=1e-5,
+        le=0.1,
+        description="exposure time, s, at which the camera reproduces the imagery's levels (sets motion blur); "
+        "auto exposure scales it",
+    )
     motion_blur: bool = Field(True, description="blur along the ground motion during the exposure")
-    noise_std_dn: float = Field(2.0, ge=0.0, le=50.0, description="sensor noise standard deviation, DN")
+    noise_std_dn: float = Field(
+        2.0, ge=0.0, le=50.0, description="read noise standard deviation, sensor DN (before gain and gamma)"
+    )
+    full_well_e: float = Field(
+        10000.0,
+        ge=0.0,
+        le=1e6,
+        description="electrons at full scale (255 DN); sets the shot noise, sqrt(electrons); 0: no shot noise",
+    )
     gain: float = Field(1.0, ge=0.1, le=4.0, description="radiometric gain (multiplies DN)")
     offset_dn: float = Field(0.0, ge=-100.0, le=100.0, description="radiometric offset, DN")
     gamma: float = Field(1.0, ge=0.2, le=5.0, description="radiometric gamma (out = in ** gamma)")
+    k1: float = Field(-0.05, ge=-1.0, le=1.0, description="Brown-Conrady radial distortion k1 (OpenCV, normalised)")
+    k2: float = Field(0.01, ge=-1.0, le=1.0, description="radial distortion k2 (OpenCV, normalised coordinates)")
+    k3: float = Field(0.0, ge=-1.0, le=1.0, description="radial distortion k3 (OpenCV, normalised coordinates)")
+    p1: float = Field(0.0, ge=-0.05, le=0.05, description="tangential distortion p1 (OpenCV, normalised)")
+    p2: float = Field(0.0, ge=-0.05, le=0.05, description="tangential distortion p2 (OpenCV, normalised)")
+    psf_sigma_px: float = Field(
+        0.5, ge=0.0, le=5.0, description="optics blur: Gaussian point-spread sigma, camera pixels (0: none)"
+    )
+    vignetting: float = Field(
+        0.25,
+        ge=0.0,
+        le=1.0,
+        description="strength of the cos^4 falloff: gain 1 - v (1 - cos^4 theta) at field angle theta "
+        "(1: the natural cos^4 law, 0: none)",
+    )
+    auto_exposure: bool = Field(
+        True,
+        description="scale the exposure time (exposure_s / 4 .. 4 exposure_s) to bring the mean level to "
+        "ae_target_dn; motion blur follows the exposure time",
+    )
+    ae_target_dn: float = Field(110.0, ge=10.0, le=245.0, description="auto-exposure target mean level, sensor DN")
+    ae_time_constant_s: float = Field(
+        0.5, ge=0.0, le=60.0, description="auto-exposure response time constant, s (0: each frame meters the last)"
+    )
+    white_balance_gains: tuple[
+        Annotated[float, Field(ge=0.25, le=4.0)],
+        Annotated[float, Field(ge=0.25, le=4.0)],
+        Annotated[float, Field(ge=0.25, le=4.0)],
+    ] = Field((1.0, 1.0, 1.0), description="[red, green, blue] white-balance gains, each 0.25..4")
+    white_balance_error: float = Field(
+        0.02,
+        ge=0.0,
+        le=0.5,
+        description="1-sigma relative error of the red and blue white-balance gains, drawn once per flight",
+    )
 
     @field_validator("mount_deg")
     @classmethod
@@ -179,10 +236,30 @@ class CameraConfig(_Strict):
             raise ValueError("each mounting angle must lie within -45..45 degrees")
         return value
 
+    @model_validator(mode="after")
+    def _monotonic_distortion(self) -> CameraConfig:
+        # The radial factor r (1 + k1 r^2 + k2 r^4 + k3 r^6) must grow with r out to the image corner
+        # (and 10 % beyond), or two field angles would land on the same pixel.
+        half_w = math.tan(self.fov_rad / 2.0)
+        r_corner = half_w * math.hypot(1.0, self.size_px[1] / self.size_px[0])
+        r = [1.1 * r_corner * i / 200 for i in range(201)]
+        slope = [1 + 3 * self.k1 * x**2 + 5 * self.k2 * x**4 + 7 * self.k3 * x**6 for x in r]
+        if min(slope) <= 0.0:
+            raise ValueError(
+                f"k1, k2, k3 fold the image: the radial distortion must grow with the radius out to the "
+                f"corner (normalised radius {r_corner:.3f})"
+            )
+        return self
+
     @property
     def fov_rad(self) -> float:
-        """Horizontal field of view, radians."""
+        """Horizontal field of view of the undistorted (pinhole) model, radians."""
         return math.radians(self.fov_deg)
+
+    @property
+    def distortion(self) -> tuple[float, float, float, float, float]:
+        """Distortion coefficients in OpenCV's order (k1, k2, p1, p2, k3)."""
+        return self.k1, self.k2, self.p1, self.p2, self.k3
 
     @property
     def mount_rad(self) -> tuple[float, float, float]:
@@ -391,6 +468,18 @@ class Scenario(_Strict):
     def with_rtl_stream(self, every: int) -> Scenario:
         """A copy whose rtl-* pipelines stream every ``every``-th frame (0 = off); same source file."""
         copy = self.model_copy(update={"timing": self.timing.model_copy(update={"rtl_stream_every": every})})
+        copy._source_path = self._source_path
+        return copy
+
+    def with_camera_imagery(self, imagery: str) -> Scenario:
+        """A copy whose camera sees ``imagery`` ('same', 'other-season' or 'file'), validated like the
+        scenario file (same source file, so relative paths still resolve)."""
+        data = self.model_dump()
+        data["map"]["camera_imagery"] = imagery
+        try:
+            copy = Scenario.model_validate(data, context={"base_dir": self.base_dir})
+        except ValidationError as exc:
+            raise ScenarioError(_format_errors(self._source_path or Path("<scenario>"), exc)) from None
         copy._source_path = self._source_path
         return copy
 

@@ -19,7 +19,7 @@ from harness.geo.tile import MapTile  # noqa: E402
 from harness.sensors.camera import CameraFrame  # noqa: E402
 from harness.sensors.gnss.receiver import GnssEpoch  # noqa: E402
 
-__all__ = ["plot_track", "plot_errors", "plot_cdf", "plot_gnss"]
+__all__ = ["plot_track", "plot_errors", "plot_cdf", "plot_gnss", "plot_stanford"]
 
 _PREVIEW_PX = 1024  # longest side of the map preview drawn under the tracks
 _PHASE_COLOURS = {"scintillation": "#f3d36b", "jamming": "#f29e4c", "spoofing": "#d65db1", "outage": "#9aa5b1"}
@@ -126,4 +126,28 @@ def plot_gnss(epochs: Sequence[GnssEpoch], path: Path) -> None:
     twin.plot(t, pdop, color="tab:red", lw=0.8)
     twin.set_ylabel("PDOP", color="tab:red")
     ax.grid(True, alpha=0.3)
+    _save(fig, path)
+
+
+def plot_stanford(errors: Sequence[RunErrors], path: Path) -> None:
+    """Stanford diagrams: true horizontal error against the filter's 99 % protection level, one panel per
+    run, epochs above the diagonal (error > HPL: misleading) shaded red."""
+    n = len(errors)
+    cols = min(n, 4)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.0 * cols, 3.0 * rows), squeeze=False)
+    top = max(float(np.nanmax(np.concatenate([e.error_m, e.hpl_m]))) for e in errors)
+    top = max(top, 1.0) * 1.1
+    bins = np.geomspace(0.1, top, 40)
+    for ax, e in zip(axes.ravel(), errors, strict=False):
+        ax.hist2d(np.clip(e.hpl_m, 0.1, top), np.clip(e.error_m, 0.1, top), bins=[bins, bins], cmin=1, cmap="viridis")
+        ax.fill_between([0.1, top], [0.1, top], [top, top], color="#d62728", alpha=0.12, lw=0)
+        ax.plot([0.1, top], [0.1, top], color="k", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(f"{e.run.name}\nmisleading {100.0 * float(np.mean(e.misleading)):.1f} % of time", fontsize=8)
+        ax.set_xlabel("HPL 99 % (m)")
+        ax.set_ylabel("true horizontal error (m)")
+    for ax in axes.ravel()[n:]:
+        ax.set_visible(False)
     _save(fig, path)

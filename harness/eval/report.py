@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from harness.eval.metrics import (
-    OUTLIER_M,
     PHASES,
     ErrorStats,
     denied_spans,
@@ -24,8 +23,25 @@ from harness.flight.trajectory import Trajectory
 from harness.geo.frames import EnuFrame
 from harness.mission import MissionResult
 from harness.navigation import NavRun, horizontal_errors_m
+from harness.sensors.camera import rotation_body_to_ned
+from harness.vision.integrity import (
+    CHI2_2_95,
+    WRONG_FIX_PX,
+    attitude_offset_ne_m,
+    mahalanobis2,
+    protection_levels_m,
+)
 
-__all__ = ["RunErrors", "run_errors", "navigation_table", "compute_table", "summary_table", "legs_table"]
+__all__ = [
+    "RunErrors",
+    "run_errors",
+    "navigation_table",
+    "fix_outcome_table",
+    "outage_verdicts",
+    "compute_table",
+    "summary_table",
+    "legs_table",
+]
 
 
 @dataclass(frozen=True)
@@ -36,7 +52,24 @@ class RunErrors:
     t_s: np.ndarray
     error_m: np.ndarray
     phase: np.ndarray
-    fix_error_m: np.ndarray  # per visual fix (NaN without a position)
+    fix_error_m: np.ndarray  # per visual fix: distance (m) from the truth (NaN without a position)
+    matcher_error_m: np.ndarray  # per visual fix: distance (m) from where a perfect matcher would put it
+    fix_mahalanobis2: np.ndarray  # per visual fix: that matcher error's squared Mahalanobis length
+    hpl_m: np.ndarray  # 99 % horizontal protection level at the output times
+
+    @property
+    def misleading(self) -> np.ndarray:
+        """Output epochs where the true horizontal error exceeds the filter's 99 % bound."""
+        return np.asarray(self.error_m > self.hpl_m)
+
+    def used(self) -> np.ndarray:
+        """Per visual fix: the filter applied it."""
+        return np.array([d.used for d in self.run.decisions], dtype=bool)
+
+    def wrong(self) -> np.ndarray:
+        """Per visual fix: further than WRONG_FIX_PX matching-grid pixels from where a perfect matcher
+        would have put it with the attitude it was given (see :func:`attitude_offset_ne_m`)."""
+        return np.asarray(self.matcher_error_m > WRONG_FIX_PX * self.run.grid_gsd_m)
 
 
 def run_errors(result: MissionResult) -> list[RunErrors]:
@@ -54,9 +87,33 @@ def run_errors(result: MissionResult) -> list[RunErrors]:
                 horizontal_errors_m(run.solution, result.flight.trajectory, result.enu),
                 phase_at(t, epoch_t, epoch_phase),
                 fix_errors_m(run.fixes, result.frames, result.enu),
+                *_matcher_errors(run, result),
+                protection_levels_m(run.solution.pos_cov),
             )
         )
     return out
+
+
+def _matcher_errors(run: NavRun, result: MissionResult) -> tuple[np.ndarray, np.ndarray]:
+    """Per visual fix: distance (m) from where a perfect matcher would have put it with the attitude it
+    was given, and that error's squared Mahalanobis length under the fix's covariance (NaN without a fix)."""
+    truth = {f.index: f.pose for f in result.frames}
+    boresight = np.array(result.camera_boresight_body)
+    distance = np.full(len(run.fixes), np.nan)
+    m2 = np.full(len(run.fixes), np.nan)
+    for i, (fix, decision) in enumerate(zip(run.fixes, run.decisions, strict=True)):
+        if not np.isfinite(fix.lat_rad):
+            continue
+        pose, used = truth[fix.index], decision.pose_used
+        a = result.enu.from_geodetic(np.array(fix.lat_rad), np.array(fix.lon_rad), np.array(0.0)).reshape(3)
+        b = result.enu.from_geodetic(np.array(pose.lat_rad), np.array(pose.lon_rad), np.array(0.0)).reshape(3)
+        offset_ne = attitude_offset_ne_m(
+            boresight, rotation_body_to_ned(pose.rpy_rad), pose.alt_m, rotation_body_to_ned(used.rpy_rad), used.alt_m
+        )
+        error_en = (a - b)[:2] - offset_ne[::-1]  # east/north, as the fix covariance
+        distance[i] = float(np.hypot(*error_en))
+        m2[i] = mahalanobis2(error_en, fix.covariance_m2)
+    return distance, m2
 
 
 def _fmt(value: float) -> str:
@@ -71,7 +128,8 @@ def navigation_table(errors: list[RunErrors]) -> Table:
     columns = ["pipeline", "fix latency (s)", "RMS (m)", "p50 (m)", "p95 (m)", "max (m)"]
     columns += [f"RMS {p} (m)" for p in present]
     columns += [f"end of {p} at {reference.t_s[last]:.0f} s (m)" for p, _, last in spans]
-    columns += ["fixes tried", "fixes accepted", f"accepted >{OUTLIER_M:g} m off"]
+    columns += ["HPL99 median (m)", "misleading (% of time)"]
+    columns += ["fixes tried", "matcher accepted", "used", f"used >{WRONG_FIX_PX:g} px off", "used inside 95 % (%)"]
     rows = []
     for e in errors:
         whole = ErrorStats.of(e.error_m)
@@ -79,14 +137,71 @@ def navigation_table(errors: list[RunErrors]) -> Table:
         row += [_fmt(whole.rms), _fmt(whole.p50), _fmt(whole.p95), _fmt(whole.max)]
         row += [_fmt(ErrorStats.of(e.error_m[e.phase == p]).rms) for p in present]
         row += [_fmt(float(e.error_m[last])) for _, _, last in spans]
+        row += [_fmt(float(np.median(e.hpl_m))), f"{100.0 * float(np.mean(e.misleading)):.1f}"]
         if e.run.fixes:
             accepted = np.array([f.accepted for f in e.run.fixes], dtype=bool)
+            used = e.used()
             tried = sum(1 for f in e.run.fixes if np.isfinite(f.peak))
-            row += [str(tried), str(int(accepted.sum())), str(int((e.fix_error_m[accepted] > OUTLIER_M).sum()))]
+            wrong = int((e.wrong() & used).sum())
+            inside = int((e.fix_mahalanobis2[used] <= CHI2_2_95).sum())
+            row += [str(tried), str(int(accepted.sum())), str(int(used.sum()))]
+            row += [f"{wrong} ({_pct(wrong, int(used.sum()))})", _pct(inside, int(used.sum())).rstrip("%")]
         else:
-            row += ["-", "-", "-"]
+            row += ["-", "-", "-", "-", "-"]
         rows.append(row)
     return Table.build(columns, rows)
+
+
+def _pct(n: int, d: int) -> str:
+    return f"{100.0 * n / d:.1f}%" if d else "-"
+
+
+def _reason_category(reason: str) -> str:
+    """The first reason of a decision, without its figures: 'weak peak (0.03 < 0.05); ...' -> 'weak peak'."""
+    return reason.split("; ")[0].split(" (")[0].split(":")[0].strip() or "used"
+
+
+def fix_outcome_table(errors: list[RunErrors]) -> Table:
+    """Per vision run: how many frames ended at each stage and why (skipped frames, matcher rejections,
+    corroboration, the filter's gate), with the wrong fixes (> WRONG_FIX_PX grid px) in each."""
+    rows = []
+    for e in errors:
+        if not e.run.fixes:
+            continue
+        wrong = e.wrong()
+        counts: Counter[tuple[str, str]] = Counter()
+        wrong_counts: Counter[tuple[str, str]] = Counter()
+        for d, bad in zip(e.run.decisions, wrong, strict=True):
+            key = (d.stage, "used" if d.used else _reason_category(d.reason))
+            counts[key] += 1
+            wrong_counts[key] += int(bad)
+        for stage, reason in sorted(counts, key=lambda k: (_STAGES.index(k[0]), k[1])):
+            n = counts[stage, reason]
+            rows.append((e.run.name, stage, reason, str(n), str(wrong_counts[stage, reason])))
+    return Table.build(("pipeline", "decided by", "outcome", "frames", f"of them >{WRONG_FIX_PX:g} px off"), rows)
+
+
+_STAGES = ("frame", "matcher", "corroboration", "filter")
+
+
+def outage_verdicts(errors: list[RunErrors]) -> list[str]:
+    """One sentence per vision run that ends a GNSS-denied span further off than INS + GNSS without vision."""
+    reference = next((e for e in errors if e.run.name == "INS + GNSS"), None)
+    if reference is None:
+        return []
+    spans = denied_spans(reference.t_s, reference.phase)
+    out = []
+    for e in errors:
+        if not e.run.fixes:
+            continue
+        for phase, _, last in spans:
+            own, ref = float(e.error_m[last]), float(reference.error_m[last])
+            if own > ref:
+                out.append(
+                    f"**{e.run.name} ends the {phase} at {reference.t_s[last]:.0f} s further off than INS + GNSS "
+                    f"without vision: {own:.2f} m against {ref:.2f} m.**"
+                )
+    return out
 
 
 def compute_table(result: MissionResult) -> Table:

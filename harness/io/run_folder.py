@@ -6,13 +6,23 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.eval.plots import plot_cdf, plot_errors, plot_gnss, plot_track
-from harness.eval.report import RunErrors, compute_table, legs_table, navigation_table, run_errors, summary_table
+from harness.eval.plots import plot_cdf, plot_errors, plot_gnss, plot_stanford, plot_track
+from harness.eval.report import (
+    RunErrors,
+    compute_table,
+    fix_outcome_table,
+    legs_table,
+    navigation_table,
+    outage_verdicts,
+    run_errors,
+    summary_table,
+)
 from harness.flight.trajectory import save_npz
 from harness.geo.tile import MapTile
 from harness.io.rerun_log import RunRecorder
 from harness.io.results import environment, free_run_dir, staged_dir, write_json_atomic, write_text_atomic
 from harness.mission import MissionResult
+from harness.scenario import Scenario
 from harness.sensors.camera import CameraFrame
 
 __all__ = ["write_run", "record_run", "run_tables_markdown"]
@@ -45,13 +55,30 @@ def record_run(result: MissionResult, errors: list[RunErrors], tile: MapTile, pa
         recorder.close()
 
 
+def imagery_note(scenario: Scenario) -> str:
+    """One sentence saying what the camera sees, so the easy same-imagery case is never mistaken for real terrain."""
+    m = scenario.map
+    if m.camera_imagery == "same":
+        return (
+            "Camera imagery: **the map's own pixels (the easy case)**: it overstates the accuracy on real "
+            "terrain, where the camera sees another date or sensor."
+        )
+    if m.camera_imagery == "other-season":
+        return "Camera imagery: the synthetic tile of another season (crops, buildings and sun changed)."
+    assert m.camera_path is not None and m.path is not None
+    return f"Camera imagery: `{m.camera_path.name}`, another date or sensor than the map `{m.path.name}`."
+
+
 def run_tables_markdown(result: MissionResult, errors: list[RunErrors]) -> str:
     """The deterministic tables of a run as Markdown (what ``harness reproduce`` commits)."""
     scenario = result.scenario
+    verdicts = outage_verdicts(errors)
+    verdict = "\n".join(verdicts) + "\n\n" if verdicts else ""
     return (
         f"# {scenario.name}\n\n{scenario.description}\n\n"
-        f"Scenario hash `{scenario.content_hash()}`, seed {scenario.seed}.\n\n"
-        f"## Horizontal navigation error\n\n{navigation_table(errors).to_markdown()}\n"
+        f"Scenario hash `{scenario.content_hash()}`, seed {scenario.seed}. {imagery_note(scenario)}\n\n"
+        f"## Horizontal navigation error\n\n{navigation_table(errors).to_markdown()}\n{verdict}"
+        f"## Visual fixes: what became of each frame\n\n{fix_outcome_table(errors).to_markdown()}\n"
         f"## Flight\n\n{summary_table(result).to_markdown()}"
     )
 
@@ -87,6 +114,7 @@ def write_run(result: MissionResult, results_root: Path, *, repo: Path, overwrit
                 plot_errors(errors, plots / "error_vs_time.png")
                 plot_cdf(errors, plots / "error_cdf.png")
                 plot_gnss(result.sensors.gnss, plots / "gnss.png")
+                plot_stanford(errors, plots / "stanford.png")
             if scenario.output.rerun:
                 with result.clock.stage("rerun"):
                     record_run(result, errors, tile, folder / "run.rrd")
