@@ -17,7 +17,7 @@ import numpy as np
 from harness.errors import HarnessError, ScenarioError
 from harness.flight.jsbsim_flight import FlightResult, Waypoint, fly_script, fly_waypoints
 from harness.geo.frames import EnuFrame
-from harness.geo.source import TilePair, open_tiles
+from harness.geo.source import TilePair, open_tiles, registration_sigma_m
 from harness.navigation import NavRun, Sensors, frame_windows, run_reference, run_vision, simulate_sensors
 from harness.rng import generator
 from harness.scenario import Scenario
@@ -94,7 +94,8 @@ class MissionResult:
     clock: StageClock
     map_path: Path
     map_crs: str | None
-    camera_boresight_body: tuple[float, float, float] = (0.0, 0.0, 1.0)  # unit optical axis, body axes
+    registration_sigma_m: float = 0.0  # the map's registration error the filter assumed (1 sigma, m)
+    camera_rays_body: np.ndarray = field(default_factory=lambda: np.array([[0.0, 0.0, 1.0]]))  # (K, 3) unit, body
 
     @property
     def vision_runs(self) -> list[NavRun]:
@@ -199,8 +200,8 @@ def run_mission(scenario: Scenario, progress: Progress | None = None) -> Mission
                 sortie.tiles.reference,
                 sortie.enu,
                 sortie.camera,
-                # the filter models the attitude error; the map's registration error is the scenario's
-                AvlConfig(MatchConfig(spec.matcher), tilt_sigma_rad=0.0, map_sigma_m=scenario.map.registration_sigma_m),
+                # the filter models the attitude error, and the map's registration error as a state
+                AvlConfig(MatchConfig(spec.matcher), tilt_sigma_rad=0.0, map_sigma_m=0.0),
             )
             with clock.stage(f"vision + fusion {spec.name}"):
                 runs.append(
@@ -226,7 +227,8 @@ def run_mission(scenario: Scenario, progress: Progress | None = None) -> Mission
         clock,
         sortie.tiles.reference.path,
         scenario.map.crs,
-        sortie.camera.boresight_body(),
+        registration_sigma_m(scenario.map, sortie.tiles.reference),
+        sortie.camera.rays_body(),
     )
 
 

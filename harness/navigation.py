@@ -13,6 +13,7 @@ applies it at the capture time (buffered replay).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -29,6 +30,7 @@ from harness.fusion.ekf import (
     perturbed_init,
 )
 from harness.geo.frames import EnuFrame
+from harness.geo.source import registration_sigma_m
 from harness.rng import generator
 from harness.scenario import Scenario
 from harness.sensors.baro import BaroData, simulate_baro
@@ -163,22 +165,55 @@ def run_reference(scenario: Scenario, trajectory: Trajectory, sensors: Sensors, 
     return NavRun("INS + GNSS" if use_gnss else "INS only", flt.solution(), [], 0.0, "-", 0.0)
 
 
+REGISTRATION_TAU_S = 3600.0  # correlation time of the map's registration error: constant over a flight
+MATCHER_WHITE_FRACTION = 0.05  # share of a fix's matcher covariance taken as white (a numerical floor)
+
+
+def matcher_correlation_s(footprint_m: float, ground_speed_mps: float) -> float:
+    """Correlation time (s) of the matcher's errors: two frames see mostly the same ground, so their
+    matching errors agree; the overlap falls about linearly to 0 once the aircraft has flown one
+    footprint ``footprint_m``, and a Gauss-Markov process with the same correlation integral has
+    ``tau = footprint / (2 v)`` (measured lag-0.5 s correlation of normalised fix errors: 0.87 to 0.99)."""
+    return footprint_m / (2.0 * max(ground_speed_mps, 5.0))
+
+
 def vision_measurement(
-    fix: AvlFix, latency_s: float, boresight_body: tuple[float, float, float], rpy_used_rad: np.ndarray
+    fix: AvlFix,
+    latency_s: float,
+    rays_body: np.ndarray,
+    rpy_used_rad: np.ndarray,
+    registration_sigma_m: float,
+    matcher_tau_s: float,
 ) -> Measurement:
     """An accepted fix as a 2-D position measurement: (lat, lon) rad, covariance (north, east) m^2.
 
-    It carries the attitude the fix was computed with, which the filter's attitude Jacobian needs.
+    Neither part of its error is white. The matcher's error (the fix covariance) is shared by
+    frames that see the same ground: all but :data:`MATCHER_WHITE_FRACTION` of it enters as two
+    error terms of correlation ``matcher_tau_s`` (gains: the Cholesky factor of that share). The
+    map's registration error (``registration_sigma_m`` per axis) is the same for every fix over the
+    map: two more terms, which GNSS calibrates while it is available. The filter keeps every term as a
+    state, so consecutive fixes are not taken as independent. The measurement also carries the
+    camera's rays (body axes) and the attitude the fix was computed with, for the attitude Jacobian.
     """
-    east_north = fix.covariance_m2
-    north_east = east_north[::-1, ::-1]
+    north_east = fix.covariance_m2[::-1, ::-1]
+    chol = np.asarray(np.linalg.cholesky((1.0 - MATCHER_WHITE_FRACTION) * north_east), dtype=np.float64)
+    errors = [
+        ErrorTerm("vision.matcher.a", matcher_tau_s, chol[:, 0]),
+        ErrorTerm("vision.matcher.b", matcher_tau_s, chol[:, 1]),
+    ]
+    if registration_sigma_m > 0.0:
+        errors += [
+            ErrorTerm("map.registration.north", REGISTRATION_TAU_S, np.array([registration_sigma_m, 0.0])),
+            ErrorTerm("map.registration.east", REGISTRATION_TAU_S, np.array([0.0, registration_sigma_m])),
+        ]
     return Measurement(
         fix.t_capture_s,
         fix.t_capture_s + latency_s,
         "vision",
         np.array([fix.lat_rad, fix.lon_rad]),
-        north_east,
-        {"frame": fix.index, "boresight_body": boresight_body, "c_nb_used": rotation_body_to_ned(rpy_used_rad)},
+        MATCHER_WHITE_FRACTION * north_east,
+        {"frame": fix.index, "rays_body": rays_body, "c_nb_used": rotation_body_to_ned(rpy_used_rad)},
+        errors=tuple(errors),
     )
 
 
@@ -204,7 +239,8 @@ def run_vision(
     pending: dict[int, FixDecision] = {}  # frame index -> decision before the filter's word
     corroborator = FixCorroborator()
     wall = 0.0
-    boresight = pipeline.camera.boresight_body()
+    rays = pipeline.camera.rays_body()
+    registration = registration_sigma_m(scenario.map, pipeline.tile)
     every = scenario.output.rerun_every
     for i, frame in enumerate(frames):
         if frame.t_s > flt.end_s:
@@ -227,7 +263,9 @@ def run_vision(
                 estimate.cov[3:5, 3:5],
             )
             if corroborated:
-                flt.add(vision_measurement(fix, latency_s, boresight, estimate.pose.rpy_rad))
+                footprint = math.sqrt(math.prod(pipeline.camera.nadir_footprint_m(estimate.pose.alt_m)))
+                tau = matcher_correlation_s(footprint, float(np.hypot(*estimate.pose.v_ned_mps[0:2])))
+                flt.add(vision_measurement(fix, latency_s, rays, estimate.pose.rpy_rad, registration, tau))
                 pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)
             else:
                 pending[fix.index] = FixDecision(fix.index, "corroboration", False, why, estimate.pose)

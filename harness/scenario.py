@@ -100,12 +100,13 @@ class MapConfig(_Strict):
     camera_path: Path | None = Field(
         None, description="co-registered GeoTIFF the camera sees when camera_imagery = 'file'"
     )
-    registration_sigma_m: float = Field(
-        1.0,
+    registration_sigma_m: float | None = Field(
+        None,
         ge=0.0,
         le=100.0,
         description="1-sigma horizontal error (m) of the map's georeference relative to the world the camera "
-        "sees (co-registration of two dates or sensors); added to every visual fix's covariance",
+        "sees (co-registration of two dates or sensors); the filter holds it as a state. Default: 0 for the "
+        "synthetic tile (exact by construction), one map pixel for a file map",
     )
 
     _check_paths = field_validator("path", "camera_path")(_existing_file)

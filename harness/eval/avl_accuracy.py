@@ -17,6 +17,7 @@ import numpy as np
 from harness.eval.metrics import fix_errors_m
 from harness.eval.tables import Table
 from harness.geo.frames import EnuFrame
+from harness.geo.source import registration_sigma_m
 from harness.mission import StageClock, fly_and_render, matching_grid
 from harness.scenario import Scenario
 from harness.vision.avl import AvlConfig, AvlPipeline
@@ -99,6 +100,7 @@ def evaluate_accuracy(
             level = np.array([max(abs(f.pose.rpy_rad[0]), abs(f.pose.rpy_rad[1])) < LEVEL_LIMIT_RAD for f in valid])
             truth_ne = np.array([_north_east(sortie.enu, f.pose.lat_rad, f.pose.lon_rad) for f in valid])
             search_sigma = max(_SEARCH_SIGMA_M, _SEARCH_SIGMA_PX * grid_gsd)
+            registration = registration_sigma_m(variant.map, sortie.tiles.reference)
             for name in detector_names():
                 detector = make_detector(name)
                 edges = grid.segment(detector)
@@ -110,9 +112,7 @@ def evaluate_accuracy(
                         sortie.enu,
                         sortie.camera,
                         # the true attitude is the prior: no tilt term, as when the filter models attitude
-                        AvlConfig(
-                            MatchConfig(matcher), tilt_sigma_rad=0.0, map_sigma_m=variant.map.registration_sigma_m
-                        ),
+                        AvlConfig(MatchConfig(matcher), tilt_sigma_rad=0.0, map_sigma_m=registration),
                     )
                     fixes = [pipeline.process(f, f.pose, search_sigma) for f in valid]
                     errors = fix_errors_m(fixes, valid, sortie.enu)

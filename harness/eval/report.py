@@ -96,9 +96,11 @@ def run_errors(result: MissionResult) -> list[RunErrors]:
 
 def _matcher_errors(run: NavRun, result: MissionResult) -> tuple[np.ndarray, np.ndarray]:
     """Per visual fix: distance (m) from where a perfect matcher would have put it with the attitude it
-    was given, and that error's squared Mahalanobis length under the fix's covariance (NaN without a fix)."""
+    was given, and that error's squared Mahalanobis length under the fix's covariance plus the map's
+    registration variance (NaN without a fix)."""
     truth = {f.index: f.pose for f in result.frames}
-    boresight = np.array(result.camera_boresight_body)
+    rays = result.camera_rays_body
+    registration = np.eye(2) * result.registration_sigma_m**2  # the filter holds it as a state
     distance = np.full(len(run.fixes), np.nan)
     m2 = np.full(len(run.fixes), np.nan)
     for i, (fix, decision) in enumerate(zip(run.fixes, run.decisions, strict=True)):
@@ -108,11 +110,11 @@ def _matcher_errors(run: NavRun, result: MissionResult) -> tuple[np.ndarray, np.
         a = result.enu.from_geodetic(np.array(fix.lat_rad), np.array(fix.lon_rad), np.array(0.0)).reshape(3)
         b = result.enu.from_geodetic(np.array(pose.lat_rad), np.array(pose.lon_rad), np.array(0.0)).reshape(3)
         offset_ne = attitude_offset_ne_m(
-            boresight, rotation_body_to_ned(pose.rpy_rad), pose.alt_m, rotation_body_to_ned(used.rpy_rad), used.alt_m
+            rays, rotation_body_to_ned(pose.rpy_rad), pose.alt_m, rotation_body_to_ned(used.rpy_rad), used.alt_m
         )
         error_en = (a - b)[:2] - offset_ne[::-1]  # east/north, as the fix covariance
         distance[i] = float(np.hypot(*error_en))
-        m2[i] = mahalanobis2(error_en, fix.covariance_m2)
+        m2[i] = mahalanobis2(error_en, fix.covariance_m2 + registration)
     return distance, m2
 
 

@@ -37,9 +37,10 @@ dof at 99 %):
   the error term ``baro.bias``: baro and GNSS heights are used together, each with its own bias;
 * ``vision``: 2-D horizontal position, value (lat_rad, lon_rad), covariance (north, east) m^2. The
   fix was computed with the estimated attitude, so its Jacobian includes the attitude error:
-  ``dz = dp_NE + (h / d_D) (dtheta x d)_NE`` (d: camera boresight in NED, ``extra["boresight_body"]``,
-  nadir by default; h: height above the flat terrain). ``extra["c_nb_used"]``, the body->NED matrix
-  the fix was computed with, lets a replayed fix account for updates that came in between.
+  ``dz = dp_NE + L dtheta``, L the ground motion per attitude error averaged over the camera's rays
+  (``extra["rays_body"]``, body axes; the nadir ray by default; h the height above the flat
+  terrain: see ``_vision_lever``). ``extra["c_nb_used"]``, the body->NED matrix the fix was
+  computed with, lets a replayed fix account for updates that came in between.
 
 A measurement refers to its capture time; it is applied at the epoch nearest that time and
 predicted there as ``p + v dt`` (``|dt| <= T / 2``; velocity is not extrapolated).
@@ -117,7 +118,6 @@ from harness.fusion.strapdown import (
     propagate,
     rotation_matrix,
     rpy_from_dcm,
-    skew,
 )
 from harness.sensors.camera import rotation_body_to_ned
 from harness.sensors.imu import ImuData, ImuGrade, get_grade
@@ -593,19 +593,19 @@ class StreamingFilter:
         d = ned_offset(x[0], x[1], x[2], m.value[0], m.value[1], alt) - v * dt
         if kind == "vision":
             # The fix was found with the attitude the AVL was given (extra["c_nb_used"]): an error
-            # dtheta_used of that attitude moves the ground the camera sees by (h / d_D)(dtheta_used x d),
-            # d the boresight in NED, h the height above the flat terrain. With dtheta_used = dtheta +
+            # dtheta_used of that attitude moves the ground the camera sees, by ``lever @ dtheta_used``
+            # (:func:`_vision_lever`, averaged over the footprint's rays). With dtheta_used = dtheta +
             # delta (delta: the state's attitude relative to the one used, non-zero after a replay),
             # the fix observes attitude too and is predicted with delta's part.
             c_nb = x[X_DCM].reshape(3, 3)
-            boresight = c_nb @ np.asarray(m.extra.get("boresight_body", (0.0, 0.0, 1.0)))
-            lever = -(x[2] / boresight[2]) * skew(boresight)
-            h[:, 6:9] = lever[0:2]
+            rays = np.asarray(m.extra.get("rays_body", _NADIR_RAY)).reshape(-1, 3)
+            lever = _vision_lever(rays @ c_nb.T, float(x[2]))
+            h[:, 6:9] = lever
             used = m.extra.get("c_nb_used")
             if used is not None:
                 rel = c_nb @ np.asarray(used).T  # exp([delta x]) to first order
                 delta = 0.5 * np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
-                d[0:2] -= (lever @ delta)[0:2]
+                d[0:2] -= lever @ delta
         return d[:n] - correlated, h
 
     def _apply(self, q: _Queued) -> None:
@@ -751,6 +751,34 @@ class StreamingFilter:
         self._out_p.append(self._p[:_N, :_N].copy())
         while self._next_out <= t + _EPS_S:
             self._next_out += self._out_period
+
+
+_NADIR_RAY = ((0.0, 0.0, 1.0),)
+
+
+def _vision_lever(rays_ned: FloatArray, height_m: float) -> FloatArray:
+    """(2, 3) Jacobian of the ground point seen (north, east, m) with respect to an attitude error
+    ``dtheta`` (rad, NED), averaged over the camera's rays (K, 3) (unit, NED) at ``height_m`` above
+    the flat terrain.
+
+    A ray r meets the ground at ``h (r_N, r_E) / r_D`` from the aircraft; an attitude error turns it
+    by ``dr = dtheta x r = -[r x] dtheta``, so the point moves by
+    ``h (-[r x]_NE / r_D + r_NE [r x]_D / r_D^2) dtheta``. Off-axis rays and banked views move more
+    than the boresight (by ``1 / cos^2`` of the ray's angle from the vertical); the matcher finds
+    one shift for the whole footprint, about the average over its rays."""
+    r = rays_ned
+    n, e, dn = r[:, 0], r[:, 1], r[:, 2]
+    zero = np.zeros_like(n)
+    skew_rows = np.stack(
+        [
+            np.stack([zero, -dn, e], axis=1),
+            np.stack([dn, zero, -n], axis=1),
+            np.stack([-e, n, zero], axis=1),
+        ],
+        axis=1,
+    )  # (K, 3, 3): [r x]
+    term = -skew_rows[:, 0:2, :] / dn[:, None, None] + r[:, 0:2, None] * skew_rows[:, 2:3, :] / (dn**2)[:, None, None]
+    return np.asarray(height_m * term.mean(axis=0))
 
 
 def _inv(a: FloatArray) -> FloatArray:

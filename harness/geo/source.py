@@ -15,7 +15,7 @@ from harness.geo.synthetic import SyntheticTileSpec, ensure_synthetic_pair
 from harness.geo.tile import MapTile
 from harness.scenario import MapConfig
 
-__all__ = ["TilePair", "open_tiles", "cache_dir"]
+__all__ = ["TilePair", "open_tiles", "cache_dir", "registration_sigma_m"]
 
 
 def cache_dir() -> Path:
@@ -66,6 +66,14 @@ def open_tiles(config: MapConfig, seed: int, base_dir: Path) -> TilePair:
         imagery = MapTile.open(_absolute(config.camera_path, base_dir), config.crs)
     _check_overlap(reference, imagery)
     return TilePair(reference, imagery)
+
+
+def registration_sigma_m(config: MapConfig, reference: MapTile) -> float:
+    """The map's registration error (1 sigma, m): the scenario's, else 0 for the synthetic tile (exact by
+    construction) and one map pixel for a file map."""
+    if config.registration_sigma_m is not None:
+        return config.registration_sigma_m
+    return 0.0 if config.source == "synthetic" else reference.gsd_m
 
 
 def _absolute(path: Path, base_dir: Path) -> Path:

@@ -63,7 +63,7 @@ def mahalanobis2(error: np.ndarray, cov: np.ndarray) -> float:
 
 
 def attitude_offset_ne_m(
-    boresight_body: np.ndarray,
+    rays_body: np.ndarray,
     c_nb_true: np.ndarray,
     height_true_m: float,
     c_nb_used: np.ndarray,
@@ -72,14 +72,19 @@ def attitude_offset_ne_m(
     """Where a PERFECT matcher's fix lies relative to the true position (north, east, m), because the
     fix was computed with the estimated attitude and height instead of the true ones.
 
-    The boresight ray meets the flat ground at ``h (d_N, d_E) / d_D`` from the aircraft (d the boresight
-    in NED); the matcher aligns the ground seen, so the fix is off by the difference of that offset
-    under the true and the used attitude. The filter models this through the fix's attitude Jacobian;
-    what is left after removing it is the matcher's own error, which the fix covariance describes.
+    Each camera ray r (``rays_body`` (K, 3), unit, body axes) meets the flat ground at
+    ``h (r_N, r_E) / r_D`` from the aircraft (r in NED); the matcher aligns the ground seen, so the fix
+    is off by the difference of those offsets under the true and the used attitude, averaged over the
+    footprint's rays (one shift for the whole footprint). The filter models this through the fix's
+    attitude Jacobian; what is left after removing it is the matcher's own error (and the map's
+    registration error), which the fix covariance describes.
     """
-    d_true = c_nb_true @ boresight_body
-    d_used = c_nb_used @ boresight_body
-    return np.asarray(height_true_m * d_true[0:2] / d_true[2] - height_used_m * d_used[0:2] / d_used[2])
+    rays = np.asarray(rays_body, dtype=float).reshape(-1, 3)
+    d_true = rays @ c_nb_true.T
+    d_used = rays @ c_nb_used.T
+    ground_true = height_true_m * d_true[:, 0:2] / d_true[:, 2:3]
+    ground_used = height_used_m * d_used[:, 0:2] / d_used[:, 2:3]
+    return np.asarray((ground_true - ground_used).mean(axis=0))
 
 
 def protection_levels_m(pos_cov_ned_m2: np.ndarray) -> np.ndarray:

@@ -103,6 +103,13 @@ class CameraModel:
         axis = rotation_body_to_ned(self.mount_rad) @ _CAMERA_TO_BODY_NADIR @ np.array([0.0, 0.0, 1.0])
         return float(axis[0]), float(axis[1]), float(axis[2])
 
+    def rays_body(self, steps: int = _GRID_STEPS) -> np.ndarray:
+        """Unit rays (steps*steps, 3) in body axes through a grid of sensor pixels spanning the image."""
+        xy = self.normalised(self.grid_px(steps))
+        rays = np.column_stack([xy, np.ones(len(xy))])
+        rays /= np.linalg.norm(rays, axis=1, keepdims=True)
+        return np.asarray(rays @ (rotation_body_to_ned(self.mount_rad) @ _CAMERA_TO_BODY_NADIR).T)
+
     def nadir_gsd_m(self, height_m: float) -> float:
         """Ground sample distance (m/px) at the image centre, looking straight down from ``height_m``."""
         return height_m / self.focal_px
