@@ -22,6 +22,7 @@ import numpy as np
 from harness.flight.trajectory import Trajectory, TrajectoryPoint
 from harness.fusion.ekf import (
     ErrorTerm,
+    Estimate,
     FilterConfig,
     Measurement,
     NavSolution,
@@ -247,7 +248,9 @@ def run_vision(
             break
         flt.advance_to(frame.t_s)
         estimate = flt.estimate()
-        fix = pipeline.process(frame, estimate.pose, estimate.horizontal_sigma_m, keep_arrays=i % every == 0)
+        fix = pipeline.process(
+            frame, estimate.pose, _predicted_fix_sigma_m(estimate, registration), keep_arrays=i % every == 0
+        )
         wall += fix.latency_s
         fixes.append(fix)
         if not fix.accepted:
@@ -282,6 +285,15 @@ def run_vision(
     decisions = [pending[f.index] for f in fixes]
     grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     return NavRun(name, solution, fixes, latency_s, timing, wall, decisions, grid_gsd)
+
+
+def _predicted_fix_sigma_m(estimate: Estimate, registration_sigma_m: float) -> float:
+    """1-sigma uncertainty (m) of where the next fix should land, which sizes the search window: the
+    horizontal position, the map's registration, and the ground motion of a roll/pitch error at the
+    estimated height (the largest eigenvalues of each block; the camera looks down)."""
+    tilt = float(np.sqrt(max(np.linalg.eigvalsh(estimate.cov[6:8, 6:8])[-1], 0.0)))
+    ground = max(estimate.pose.alt_m, 0.0) * tilt
+    return math.sqrt(estimate.horizontal_sigma_m**2 + registration_sigma_m**2 + ground**2)
 
 
 def _fix_north_east(pipeline: AvlPipeline, fix: AvlFix) -> np.ndarray:
