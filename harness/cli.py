@@ -6,11 +6,13 @@ traceback and exits with status 2.
 
 from __future__ import annotations
 
+import importlib
+import signal
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
@@ -215,6 +217,10 @@ def accuracy(
         typer.Argument(help="Scenarios whose flights and cameras are used (default: scenarios/default.toml)."),
     ] = None,
     out: Annotated[Path, typer.Option("--out", help="Markdown file to write.")] = Path("results/avl_accuracy.md"),
+    detector: Annotated[
+        list[str] | None,
+        typer.Option("--detector", help="Only these edge detectors (repeatable; default: all, see `harness list`)."),
+    ] = None,
 ) -> None:
     """Visual-fix accuracy with the TRUE pose as prior: every detector and matcher, level and banked frames,
     the camera seeing the map's own pixels (the easy case) and each scenario's other imagery (the synthetic
@@ -228,7 +234,9 @@ def accuracy(
     rows = []
     with _err.status("flying and matching") as status:
         for scenario in loaded:
-            rows += evaluate_accuracy(scenario, progress=lambda label: status.update(f"done: {label}"))
+            rows += evaluate_accuracy(
+                scenario, progress=lambda label: status.update(f"done: {label}"), detectors=detector
+            )
     table = accuracy_table(rows)
     _print_table("visual-fix accuracy (true pose as prior)", table.columns, table.rows)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -310,28 +318,50 @@ def synth(
     _out.print(f"written to [bold]{out}[/]")
 
 
+def _click_exceptions() -> list[Any]:
+    """The exception modules of the click typer runs on: its own copy (typer >= 0.26) and/or click."""
+    modules = []
+    for name in ("typer._click.exceptions", "click.exceptions"):
+        try:
+            modules.append(importlib.import_module(name))
+        except ImportError:
+            continue
+    return modules
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM (``timeout``, CI cancellation) ends a run like Ctrl-C: staged results are removed."""
+    raise KeyboardInterrupt
+
+
 def main() -> None:
-    """Console-script entry point: run the app, turning HarnessError into exit status 2."""
+    """Console-script entry point: usage errors exit 2 with a short message, a HarnessError exits 2,
+    an interrupt (Ctrl-C or SIGTERM) exits 130; none shows a traceback."""
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)
     except HarnessError as exc:
         _err.print(f"error: {exc}", style="bold red", highlight=False, markup=False)
         sys.exit(2)
-    except typer.Abort:
-        _err.print("aborted")
-        sys.exit(130)
     except KeyboardInterrupt:
         _err.print("interrupted; no results were written")
         sys.exit(130)
-    except Exception as exc:  # click usage errors carry their own exit code
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
-        if isinstance(exc, click.exceptions.Exit):
-            sys.exit(exc.exit_code)
+    except typer.Abort:
+        _err.print("interrupted; no results were written")
+        sys.exit(130)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except Exception as exc:
+        for module in _click_exceptions():
+            usage = getattr(module, "ClickException", None)
+            if usage is not None and isinstance(exc, usage):
+                exc.show()
+                sys.exit(exc.exit_code)
         raise
+    if isinstance(code, int) and code != 0:
+        if code == 130:
+            _err.print("interrupted; no results were written")
+        sys.exit(code)
 
 
 if __name__ == "__main__":

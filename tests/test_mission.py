@@ -170,3 +170,46 @@ def test_rerun_recording_verifies_and_holds_the_entities(first_run, tmp_path: Pa
         "/gnss/tracked",
     ):
         assert entity in stats.stdout, entity
+
+
+ALASKA_SHORT = f"""
+name = "alaska-short"
+seed = 2
+[map]
+source = "file"
+path = "{REPO}/maps/alaska_s2_20231009_map.tif"
+camera_imagery = "file"
+camera_path = "{REPO}/maps/alaska_l9_20230630_camera.tif"
+registration_sigma_m = 8.0
+[flight]
+speed_mps = 35.0
+waypoints_deg = [[63.8750, -160.8040, 1200.0], [63.8845, -160.8040, 1200.0]]
+[camera]
+size_px = [160, 120]
+rate_hz = 2.0
+"""
+
+
+def test_accuracy_runs_on_a_file_map_with_camera_imagery_of_another_date(tmp_path: Path) -> None:
+    """`harness accuracy` on a real cross-date file map: the easy 'same' case and the camera's own file,
+    labelled, with the calibration and wrong-fix columns, written to the file asked for."""
+    scenario = tmp_path / "alaska-short.toml"
+    scenario.write_text(ALASKA_SHORT)
+    out = tmp_path / "accuracy.md"
+    proc = subprocess.run(
+        [sys.executable, "-m", "harness.cli", "accuracy", str(scenario), "--out", str(out), "--detector", "canny"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    text = out.read_text()
+    assert "inside own 95 % ellipse (%)" in text and "accepted >3 px off (%)" in text
+    rows = [line for line in text.splitlines() if line.startswith("| alaska-short")]
+    # two imageries x level/banked x two matchers, canny only
+    assert len(rows) == 8
+    assert sum("(easy case" in r for r in rows) == 4
+    assert sum("alaska_l9_20230630_camera.tif" in r for r in rows) == 4
+    assert all("| canny/" in r for r in rows)

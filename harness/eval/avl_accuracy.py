@@ -86,10 +86,16 @@ def _imagery_label(scenario: Scenario, imagery: str) -> str:
 
 
 def evaluate_accuracy(
-    scenario: Scenario, imageries: tuple[str, ...] | None = None, progress: Callable | None = None
+    scenario: Scenario,
+    imageries: tuple[str, ...] | None = None,
+    progress: Callable | None = None,
+    detectors: Sequence[str] | None = None,
 ) -> list[AccuracyRow]:
-    """Fly the scenario once per imagery (default :func:`imageries_of`) and score every detector and
-    matcher with the true pose as the prior."""
+    """Fly the scenario once per imagery (default :func:`imageries_of`) and score each detector
+    (default: every registered one) with each matcher, the true pose as the prior."""
+    names = list(detectors) if detectors else detector_names()
+    for name in names:
+        make_detector(name)  # an unknown name fails before any flight
     rows = []
     for imagery in imageries or imageries_of(scenario):
         variant = scenario.with_camera_imagery(imagery)
@@ -101,7 +107,7 @@ def evaluate_accuracy(
             truth_ne = np.array([_north_east(sortie.enu, f.pose.lat_rad, f.pose.lon_rad) for f in valid])
             search_sigma = max(_SEARCH_SIGMA_M, _SEARCH_SIGMA_PX * grid_gsd)
             registration = registration_sigma_m(variant.map, sortie.tiles.reference)
-            for name in detector_names():
+            for name in names:
                 detector = make_detector(name)
                 edges = grid.segment(detector)
                 for matcher in MATCHERS:
