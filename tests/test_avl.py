@@ -157,3 +157,14 @@ def test_local_otsu_follows_a_footprint_not_the_whole_map() -> None:
     levels = local_otsu_levels(gray, 200)
     assert 40 <= levels[200, 100] < 90 and 160 <= levels[200, 700] < 230
     assert otsu_threshold(gray) >= 90  # one global level turns the whole dark half to 0
+
+
+def test_decimated_grid_cells_are_exact_blocks_of_map_pixels_whatever_the_map_size() -> None:
+    """Grid pixel (c, r) is the mean of map pixels 3c..3c+2 even when the map is not a multiple of 3:
+    resizing 301 px to 100 would average cells 3.01 px wide and drift towards the far edge."""
+    rng = np.random.default_rng(4)
+    gray = rng.integers(0, 256, size=(302, 301), dtype=np.uint8)
+    grid = decimate(gray, 3)
+    assert grid.shape == (100, 100)
+    expected = gray[:300, :300].reshape(100, 3, 100, 3).astype(float).mean(axis=(1, 3))
+    assert np.max(np.abs(grid - expected)) <= 0.5 + 1e-9  # rounded to uint8

@@ -54,11 +54,17 @@ MAX_MASKED_FRACTION = 0.5  # a footprint more masked than this (frame or map) gi
 
 
 def decimate(map_gray: np.ndarray, factor: int) -> np.ndarray:
-    """The map averaged down by an integer ``factor`` (area averaging); unchanged for 1."""
+    """The map averaged down by an integer ``factor`` (area averaging); unchanged for 1.
+
+    Grid pixel ``(c, r)`` is the mean of map pixels ``k c .. k c + k - 1`` exactly: the map is cut to
+    whole multiples of ``k`` first (resizing 8192 px to 2730 would average cells 3.0007 px wide and
+    drift by a map pixel towards the tile's centre).
+    """
     if factor == 1:
         return map_gray
-    h, w = map_gray.shape
-    return cv2.resize(map_gray, (w // factor, h // factor), interpolation=cv2.INTER_AREA)
+    h, w = map_gray.shape[:2]
+    whole = map_gray[: h - h % factor, : w - w % factor]
+    return cv2.resize(whole, (w // factor, h // factor), interpolation=cv2.INTER_AREA)
 
 
 def matching_decimation(camera_gsd_m: float, map_gsd_m: float) -> int:
