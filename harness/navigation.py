@@ -258,16 +258,18 @@ def run_vision(
             pending[fix.index] = FixDecision(fix.index, stage, False, fix.reason, estimate.pose)
         else:
             north_east = _fix_north_east(pipeline, fix)
+            footprint = math.sqrt(math.prod(pipeline.camera.nadir_footprint_m(estimate.pose.alt_m)))
+            tau = matcher_correlation_s(footprint, float(np.hypot(*estimate.pose.v_ned_mps[0:2])))
             corroborated, why = corroborator.check(
                 fix.t_capture_s,
                 north_east,
                 fix.covariance_m2[::-1, ::-1],
                 estimate.pose.v_ned_mps[0:2],
                 estimate.cov[3:5, 3:5],
+                1.0 - MATCHER_WHITE_FRACTION,
+                tau,
             )
             if corroborated:
-                footprint = math.sqrt(math.prod(pipeline.camera.nadir_footprint_m(estimate.pose.alt_m)))
-                tau = matcher_correlation_s(footprint, float(np.hypot(*estimate.pose.v_ned_mps[0:2])))
                 flt.add(vision_measurement(fix, latency_s, rays, estimate.pose.rpy_rad, registration, tau))
                 pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)
             else:

@@ -9,7 +9,10 @@ the inertial displacement over the same interval. With fixes ``z_i``, ``z_j`` (n
 capture times ``t_i > t_j`` and the filter's velocity estimates ``v_i``, ``v_j`` at those times::
 
     d = (z_i - z_j) - (v_i + v_j) / 2 (t_i - t_j)
-    S = R_i + R_j + P_v (t_i - t_j)^2 + (sigma_a (t_i - t_j)^2 / 2)^2 I
+    S = R_i + R_j - c rho (L_i L_j^T + L_j L_i^T) + P_v (t_i - t_j)^2 + (sigma_a (t_i - t_j)^2 / 2)^2 I
+
+(``L`` the Cholesky factors of the fix covariances, ``c`` the share of them that is correlated
+between frames with ``rho = exp(-dt / tau)``, as the filter models it)
 
 (``P_v`` the horizontal velocity covariance, ``sigma_a`` an acceleration allowance for the trapezoid
 rule in turns), and ``d^T S^-1 d <= chi2_2(0.99) = 9.210``. A fix is *corroborated* when some fix the
@@ -134,10 +137,17 @@ class FixCorroborator:
         cov_ne_m2: np.ndarray,
         v_ne_mps: np.ndarray,
         v_cov_m2ps2: np.ndarray,
+        correlated_fraction: float = 0.0,
+        correlation_s: float = 1.0,
     ) -> tuple[bool, str]:
         """Test a fix (capture time, north/east position in m relative to any fixed origin, its
         covariance, the filter's horizontal velocity and its covariance at that time) against the
-        held fixes, then hold it. Returns (corroborated, reason when not)."""
+        held fixes, then hold it. Returns (corroborated, reason when not).
+
+        ``correlated_fraction`` of each fix's covariance is a Gauss-Markov error of correlation time
+        ``correlation_s`` shared by neighbouring frames (they see mostly the same ground): it cancels
+        in the difference of two fixes by ``exp(-dt / correlation_s)``, so the gate is that much
+        tighter than for independent fixes."""
         while self._held and t_s - self._held[0].t_s > self.config.window_s:
             self._held.popleft()
         best = math.inf
@@ -145,7 +155,10 @@ class FixCorroborator:
             dt = t_s - held.t_s
             d = (z_ne_m - held.z_ne_m) - 0.5 * (v_ne_mps + held.v_ne_mps) * dt
             accel = self.config.accel_sigma_mps2 * dt * dt / 2.0
-            s = cov_ne_m2 + held.cov_ne_m2 + 0.5 * (v_cov_m2ps2 + held.v_cov_m2ps2) * dt * dt + np.eye(2) * accel**2
+            shared = correlated_fraction * math.exp(-dt / correlation_s)
+            cross = np.linalg.cholesky(cov_ne_m2) @ np.linalg.cholesky(held.cov_ne_m2).T
+            s = cov_ne_m2 + held.cov_ne_m2 - shared * (cross + cross.T)
+            s += 0.5 * (v_cov_m2ps2 + held.v_cov_m2ps2) * dt * dt + np.eye(2) * accel**2
             best = min(best, mahalanobis2(d, s))
         self._held.append(_Held(t_s, z_ne_m.copy(), cov_ne_m2.copy(), v_ne_mps.copy(), v_cov_m2ps2.copy()))
         if best <= self._gate:
