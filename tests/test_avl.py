@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -168,3 +169,25 @@ def test_decimated_grid_cells_are_exact_blocks_of_map_pixels_whatever_the_map_si
     assert grid.shape == (100, 100)
     expected = gray[:300, :300].reshape(100, 3, 100, 3).astype(float).mean(axis=(1, 3))
     assert np.max(np.abs(grid - expected)) <= 0.5 + 1e-9  # rounded to uint8
+
+
+def test_svr_float_hm_matches_the_frame_levels_to_the_map_under_its_footprint(world) -> None:
+    """A strong radiometric change (gamma 2.2, darker): svr-float-hm's frame, before Otsu, has the
+    grey-level distribution of the map patch under the footprint (its median within 2 levels)."""
+    tile, enu, renderer, grid = world
+    truth = _pose(enu, *SPOTS[0], rpy_deg=(0.0, 0.0, 0.0))
+    frame = renderer.render(0, truth)
+    assert frame.image is not None
+    dark = np.clip(255.0 * (frame.image / 255.0) ** 2.2 * 0.8, 0, 255).astype(np.uint8)
+    pipeline = _pipeline(world, "svr-float-hm")
+    rectified = orthorectify(dark, renderer.model, truth, tile, enu, grid.decimation)
+    assert rectified is not None
+    warped, mask, (col0, row0) = rectified
+    matched = pipeline._matched_to_map(to_gray(warped), mask, col0, row0)
+    patch = grid.gray[row0 : row0 + mask.shape[0], col0 : col0 + mask.shape[1]]
+    inside = mask.astype(bool)
+    assert abs(float(np.median(matched[inside])) - float(np.median(patch[inside]))) <= 2.0
+    assert abs(float(np.median(to_gray(warped)[inside])) - float(np.median(patch[inside]))) > 20.0
+    fix = pipeline.process(dataclasses.replace(frame, image=dark), truth, 10.0)
+    assert fix.accepted, fix.reason
+    assert _error_px(world, fix, truth) < TOL_PX

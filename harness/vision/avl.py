@@ -31,6 +31,7 @@ from harness.sensors.camera import CameraFrame, CameraModel
 from harness.vision.edges import EdgeDetector
 from harness.vision.matching import MatchConfig, match, search_window
 from harness.vision.preprocess import to_gray
+from harness.vision.radiometry import match_histogram
 
 __all__ = [
     "MatchingGrid",
@@ -114,6 +115,7 @@ class MapEdges:
     decimation: int
     seconds: float
     valid: np.ndarray | None = None
+    gray: np.ndarray | None = None  # the grid's gray (shared, not copied), for radiometric normalisation
 
     @classmethod
     def segment(
@@ -133,7 +135,7 @@ class MapEdges:
         """
         start = time.perf_counter()
         edges = detector.segment_map(grid_gray, footprint_px, valid)
-        return cls(detector.name, edges, decimation, time.perf_counter() - start, valid)
+        return cls(detector.name, edges, decimation, time.perf_counter() - start, valid, grid_gray)
 
 
 def grid_validity(valid: np.ndarray, factor: int) -> np.ndarray:
@@ -315,6 +317,22 @@ class AvlPipeline:
             stage,
         )
 
+    def _matched_to_map(self, gray: np.ndarray, mask: np.ndarray, col0: int, row0: int) -> np.ndarray:
+        """The frame's gray with the grey-level distribution of the map under its predicted footprint
+        (template pixel (0, 0) at grid (col0, row0); pixels off the map or masked do not count)."""
+        grid = self.map_edges.gray
+        if grid is None:
+            raise ValueError(f"{self.detector.name} needs the map's gray: segment the map through MatchingGrid")
+        h, w = gray.shape
+        r0, c0 = max(row0, 0), max(col0, 0)
+        r1, c1 = min(row0 + h, grid.shape[0]), min(col0 + w, grid.shape[1])
+        if r1 <= r0 or c1 <= c0:
+            return gray
+        reference = grid[r0:r1, c0:c1]
+        under = mask[r0 - row0 : r1 - row0, c0 - col0 : c1 - col0]
+        valid = under if self.map_edges.valid is None else under & self.map_edges.valid[r0:r1, c0:c1]
+        return match_histogram(gray, reference, mask, valid)
+
     def process(
         self, frame: CameraFrame, estimate: TrajectoryPoint, sigma_m: float, keep_arrays: bool = False
     ) -> AvlFix:
@@ -343,6 +361,8 @@ class AvlPipeline:
 
         t = time.perf_counter()
         gray = to_gray(warped)
+        if getattr(self.detector, "match_map_histogram", False):
+            gray = self._matched_to_map(gray, mask, col0, row0)
         stage["gray"] = time.perf_counter() - t
         t = time.perf_counter()
         template = self.detector.detect(gray, mask)

@@ -74,6 +74,9 @@ class WindowDetector:
 
     name: str
     classify: Callable[[np.ndarray], np.ndarray]  # binary windows (N, 9) -> (N,) {0, 1}
+    # match each frame's grey levels to the map's under its footprint before Otsu
+    # (harness.vision.radiometry); the AVL pipeline reads this flag
+    match_map_histogram: bool = False
 
     def __post_init__(self) -> None:
         self.truth_table = np.asarray(self.classify(all_patterns()), dtype=np.uint8)
