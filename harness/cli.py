@@ -65,6 +65,29 @@ def _print_table(title: str, columns: tuple[str, ...], rows: tuple[tuple[str, ..
     _out.print(table)
 
 
+def _version(show: bool) -> None:
+    if not show:
+        return
+    from harness import __version__
+    from harness.io.results import git_state
+
+    commit = git_state(_REPO)["commit"]
+    _out.print(f"harness {__version__}" + (f" (git {commit[:12]})" if commit else ""), highlight=False)
+    raise typer.Exit
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version", callback=_version, is_eager=True, help="Print the version (and git commit) and exit."
+        ),
+    ] = False,
+) -> None:
+    """GNSS-denied UAV navigation benchmark: fly a mission over a map tile and tabulate the results."""
+
+
 @app.command()
 def run(
     scenario: Annotated[Path, typer.Argument(help="Scenario TOML file.", show_default=True)] = DEFAULT_SCENARIO,

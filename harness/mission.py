@@ -180,8 +180,8 @@ def fly_and_render(scenario: Scenario, clock: StageClock, progress: Progress | N
 def run_mission(scenario: Scenario, progress: Progress | None = None) -> MissionResult:
     """Fly once, render the frames and the sensors once, then run every navigation configuration."""
     clock = StageClock()
+    pipelines = _pipelines(scenario, CameraModel.from_config(scenario.camera))  # bad names fail before the flight
     with fly_and_render(scenario, clock, progress) as sortie:
-        pipelines = _pipelines(scenario, sortie.camera)
         traj = sortie.flight.trajectory
         with clock.stage("sensors"):
             sensors = simulate_sensors(scenario, traj, sortie.enu, stage_progress(progress, "GNSS"))

@@ -57,3 +57,34 @@ def test_sigterm_ends_a_run_with_130_and_leaves_nothing(tmp_path: Path) -> None:
     assert proc.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     assert not results.exists() or not any(results.iterdir())
+
+
+def test_version_and_python_dash_m(tmp_path: Path) -> None:
+    from harness import __version__
+
+    for command in ([sys.executable, "-m", "harness", "--version"], [sys.executable, "-m", "harness.cli", "--version"]):
+        proc = subprocess.run(command, capture_output=True, text=True, cwd=tmp_path, timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.startswith(f"harness {__version__}")
+
+
+def test_an_unknown_pipeline_fails_before_the_flight(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Naming the file, the key and the known detectors, before any flying or rendering; from the CLI,
+    exit 2 without a traceback and no results folder."""
+    import harness.mission as mission
+    from harness.errors import ScenarioError
+    from harness.scenario import load_scenario
+
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(SHORT.format(seed=1).replace('"canny/ccorr"', '"canyn"'))
+
+    def no_flight(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the flight started before the pipelines were checked")
+
+    monkeypatch.setattr(mission, "fly_and_render", no_flight)
+    with pytest.raises(ScenarioError, match="pipelines.compare.*canyn.*canny"):
+        mission.run_mission(load_scenario(scenario))
+    proc = _harness("run", str(scenario), "--results", str(tmp_path / "runs"), "--quiet", cwd=REPO)
+    assert proc.returncode == 2
+    assert "canyn" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())

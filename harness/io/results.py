@@ -21,7 +21,15 @@ from typing import Any
 
 from harness.errors import OutputError
 
-__all__ = ["staged_dir", "free_run_dir", "write_text_atomic", "write_json_atomic", "environment", "tool_version"]
+__all__ = [
+    "staged_dir",
+    "free_run_dir",
+    "write_text_atomic",
+    "write_json_atomic",
+    "environment",
+    "tool_version",
+    "git_state",
+]
 
 _PACKAGES = (
     "harness",
@@ -86,7 +94,8 @@ def write_json_atomic(path: Path, data: Any) -> None:
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
-def _git_state(repo: Path) -> dict[str, Any]:
+def git_state(repo: Path) -> dict[str, Any]:
+    """``{"commit": sha or None, "dirty": bool or None}`` of the git checkout at ``repo`` (None outside one)."""
     try:
         commit = subprocess.run(
             ["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True, text=True, check=True
@@ -137,7 +146,7 @@ def environment(repo: Path, tools: tuple[str, ...] = ()) -> dict[str, Any]:
     """Git commit and dirty flag of ``repo``, package versions, Python, OS, CPU model and ``tools``' versions."""
     return {
         "tools": {tool: tool_version(tool) for tool in tools},
-        "git": _git_state(repo),
+        "git": git_state(repo),
         "versions": _versions(),
         "platform": platform.platform(),
         "cpu": _cpu_model(),
