@@ -213,3 +213,30 @@ def test_accuracy_runs_on_a_file_map_with_camera_imagery_of_another_date(tmp_pat
     assert sum("(easy case" in r for r in rows) == 4
     assert sum("alaska_l9_20230630_camera.tif" in r for r in rows) == 4
     assert all("| canny/" in r for r in rows)
+
+
+def test_integrity_columns_and_fix_decisions_agree_with_the_filter_log(first_run) -> None:
+    """HPL and misleading rate recomputed from the solution's covariance; every frame has one decision;
+    'used' is exactly the set of vision updates the filter applied; the outcome table adds up."""
+    from harness.eval.report import fix_outcome_table
+    from harness.vision.integrity import HPL_99_FACTOR
+
+    _, _, result = first_run
+    errors = run_errors(result)
+    for e in errors:
+        cov = e.run.solution.pos_cov[:, 0:2, 0:2]
+        hpl = HPL_99_FACTOR * np.sqrt(np.linalg.eigvalsh(cov)[:, -1])
+        assert np.allclose(e.hpl_m, hpl)
+        assert np.array_equal(e.misleading, e.error_m > hpl)
+    table = navigation_table(errors)
+    assert "HPL99 median (m)" in table.columns and "misleading (% of time)" in table.columns
+    outcomes = fix_outcome_table(errors)
+    for e in errors[2:]:
+        assert len(e.run.decisions) == len(e.run.fixes) == len(result.frames)
+        applied = {int(r.extra["frame"]) for r in e.run.solution.updates if r.kind == "vision" and r.accepted}
+        assert {d.index for d in e.run.decisions if d.used} == applied
+        counted = sum(int(row[3]) for row in outcomes.rows if row[0] == e.run.name)
+        assert counted == len(result.frames)
+        for d, fix in zip(e.run.decisions, e.run.fixes, strict=True):
+            if not fix.accepted:
+                assert not d.used and d.stage in ("frame", "matcher") and d.reason == fix.reason
