@@ -18,6 +18,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
 from rich.table import Table as RichTable
+from rich.text import Text
 
 from harness.errors import HarnessError
 
@@ -56,13 +57,22 @@ def _progress(quiet: bool) -> Iterator[Callable[[str, float, float], None] | Non
         yield update
 
 
-def _print_table(title: str, columns: tuple[str, ...], rows: tuple[tuple[str, ...], ...]) -> None:
+def _print_table(
+    title: str, columns: tuple[str, ...], rows: tuple[tuple[str, ...], ...], console: Console | None = None
+) -> None:
+    """A rich table. Cells are plain text (a label such as ``[stream 1/10]`` is not markup); the first
+    column (the row's name, e.g. a pipeline) is never cut or wrapped, and narrow numbers fold rather
+    than end in an ellipsis."""
     table = RichTable(title=title, title_justify="left")
-    for c in columns:
-        table.add_column(c)
+    names = [str(r[0]) for r in rows] + [columns[0]] if columns else []
+    for i, c in enumerate(columns):
+        if i == 0:
+            table.add_column(c, no_wrap=True, min_width=max(len(n) for n in names))
+        else:
+            table.add_column(c, overflow="fold")
     for r in rows:
-        table.add_row(*r)
-    _out.print(table)
+        table.add_row(*(Text(str(cell)) for cell in r))
+    (console or _out).print(table)
 
 
 def _version(show: bool) -> None:

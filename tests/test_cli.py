@@ -88,3 +88,19 @@ def test_an_unknown_pipeline_fails_before_the_flight(tmp_path: Path, monkeypatch
     assert proc.returncode == 2
     assert "canyn" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+def test_a_narrow_or_piped_table_never_cuts_a_pipeline_name() -> None:
+    import io
+
+    from rich.console import Console
+
+    from harness.cli import _print_table
+
+    buffer = io.StringIO()
+    name = "svr-float-hm/ncc [stream 1/10]"
+    columns = ("pipeline", *(f"a long column header number {i} (m)" for i in range(12)))
+    _print_table("t", columns, ((name, *("12.34",) * 12),), Console(file=buffer, width=100))
+    text = buffer.getvalue()
+    assert name in text  # whole, brackets included (not taken for markup)
+    assert "…" not in text.split("\n", 2)[-1].split("┡", 1)[-1]  # no cell of the body ends in an ellipsis
