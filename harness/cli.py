@@ -124,6 +124,13 @@ def run(
             "in GHDL (overrides timing.rtl_stream_every; 0 = off). Slow: about 1 s per frame for the ROM.",
         ),
     ] = None,
+    allow_empty: Annotated[
+        bool,
+        typer.Option(
+            "--allow-empty",
+            help="Exit 0 even when no vision pipeline used a single fix (otherwise a warning and exit 3).",
+        ),
+    ] = False,
 ) -> None:
     """Fly SCENARIO once, run INS only, INS + GNSS and every compared vision pipeline on the same sensor
     records, and write results/runs/<name>-<hash>/ (tables, plots, run.rrd, manifest)."""
@@ -132,7 +139,7 @@ def run(
     loaded = load_scenario(scenario)  # validate before the heavy imports below
     if rtl_stream is not None:
         loaded = loaded.with_rtl_stream(rtl_stream)
-    from harness.eval.report import compute_table, navigation_table, run_errors, summary_table
+    from harness.eval.report import compute_table, empty_vision_warning, navigation_table, run_errors, summary_table
     from harness.io.run_folder import write_run
     from harness.mission import run_mission
 
@@ -148,6 +155,11 @@ def run(
         _print_table("compute (measured on this machine)", compute.columns, compute.rows)
         _print_table(f"{loaded.name}: flight", summary.columns, summary.rows)
     _out.print(f"results written to [bold]{folder}[/]")
+    empty = empty_vision_warning(result)
+    if empty is not None:
+        _err.print(empty, style="bold red", highlight=False, markup=False)
+        if not allow_empty:
+            raise typer.Exit(3)
     if rerun:
         _open_viewer(folder / "run.rrd")
 

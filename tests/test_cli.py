@@ -104,3 +104,18 @@ def test_a_narrow_or_piped_table_never_cuts_a_pipeline_name() -> None:
     text = buffer.getvalue()
     assert name in text  # whole, brackets included (not taken for markup)
     assert "…" not in text.split("\n", 2)[-1].split("┡", 1)[-1]  # no cell of the body ends in an ellipsis
+
+
+def test_a_run_without_a_single_usable_frame_says_so_and_exits_3(tmp_path: Path) -> None:
+    """A 120 degree lens over a 1 km tile: every footprint leaves the tile, so no vision pipeline uses a
+    fix; the run warns in its table and on stderr and exits 3, or 0 with --allow-empty."""
+    scenario = tmp_path / "wide.toml"
+    scenario.write_text(SHORT.format(seed=2).replace("[camera]\n", "[camera]\nfov_deg = 120.0\n"))
+    runs = tmp_path / "runs"
+    proc = _harness("run", str(scenario), "--results", str(runs), "--quiet", cwd=REPO)
+    assert proc.returncode == 3, proc.stderr
+    assert "no vision pipeline used a single visual fix" in proc.stderr and "Traceback" not in proc.stderr
+    (folder,) = runs.iterdir()
+    assert "no vision pipeline used a single visual fix" in (folder / "table.md").read_text()
+    again = _harness("run", str(scenario), "--results", str(runs), "--quiet", "--allow-empty", cwd=REPO)
+    assert again.returncode == 0, again.stderr

@@ -38,6 +38,7 @@ __all__ = [
     "navigation_table",
     "fix_outcome_table",
     "outage_verdicts",
+    "empty_vision_warning",
     "compute_table",
     "summary_table",
     "legs_table",
@@ -204,6 +205,22 @@ def outage_verdicts(errors: list[RunErrors]) -> list[str]:
                     f"without vision: {own:.2f} m against {ref:.2f} m.**"
                 )
     return out
+
+
+def empty_vision_warning(result: MissionResult) -> str | None:
+    """A warning when the run compared vision pipelines but none of them used a single fix (no frame
+    was usable: the tile smaller than the footprint, the flight outside the imagery, all frames
+    rejected), so every vision row merely repeats INS + GNSS; None otherwise."""
+    runs = result.vision_runs
+    if not runs or any(d.used for run in runs for d in run.decisions):
+        return None
+    valid = sum(f.valid for f in result.frames)
+    reasons = Counter(f.reason for f in result.frames if not f.valid).most_common(1)
+    why = f"; most frames: {reasons[0][0]}" if reasons else ""
+    return (
+        f"WARNING: no vision pipeline used a single visual fix ({valid} of {len(result.frames)} camera frames "
+        f"valid{why}): every vision row equals INS + GNSS and says nothing about the pipelines"
+    )
 
 
 def compute_table(result: MissionResult) -> Table:

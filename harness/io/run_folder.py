@@ -10,6 +10,7 @@ from harness.eval.plots import plot_cdf, plot_errors, plot_gnss, plot_stanford, 
 from harness.eval.report import (
     RunErrors,
     compute_table,
+    empty_vision_warning,
     fix_outcome_table,
     legs_table,
     navigation_table,
@@ -73,6 +74,9 @@ def run_tables_markdown(result: MissionResult, errors: list[RunErrors]) -> str:
     """The deterministic tables of a run as Markdown (what ``harness reproduce`` commits)."""
     scenario = result.scenario
     verdicts = outage_verdicts(errors)
+    empty = empty_vision_warning(result)
+    if empty is not None:
+        verdicts = [f"**{empty}.**", *verdicts]
     verdict = "\n".join(verdicts) + "\n\n" if verdicts else ""
     return (
         f"# {scenario.name}\n\n{scenario.description}\n\n"
