@@ -159,12 +159,13 @@ def fly_and_render(scenario: Scenario, clock: StageClock, progress: Progress | N
     with clock.stage("tiles"):
         tiles = open_tiles(scenario.map, scenario.seed, scenario.base_dir)
     try:
+        with clock.stage("decode"):
+            tiles.reference.load()  # decoded once, shared by the camera and the matching grid; a
+            tiles.imagery.load()  # corrupt file fails here, before the flight
         enu = EnuFrame(*tiles.reference.center_latlon, 0.0)
         with clock.stage("flight"):
             flight = _fly(scenario, tiles, progress)
         with clock.stage("camera"):
-            tiles.reference.load()  # decoded once, shared by the camera and the matching grid
-            tiles.imagery.load()
             renderer = CameraRenderer(
                 scenario.camera, tiles.imagery, tiles.reference, enu, generator(scenario.seed, "camera.noise")
             )

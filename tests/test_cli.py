@@ -119,3 +119,39 @@ def test_a_run_without_a_single_usable_frame_says_so_and_exits_3(tmp_path: Path)
     assert "no vision pipeline used a single visual fix" in (folder / "table.md").read_text()
     again = _harness("run", str(scenario), "--results", str(runs), "--quiet", "--allow-empty", cwd=REPO)
     assert again.returncode == 0, again.stderr
+
+
+def test_a_truncated_geotiff_fails_before_the_flight_naming_the_file_and_block(tmp_path: Path) -> None:
+    import numpy as np
+    import rasterio
+    from affine import Affine
+
+    path = tmp_path / "cut.tif"
+    rng = np.random.default_rng(0)
+    with rasterio.open(
+        path,
+        "w",
+        driver="GTiff",
+        width=1024,
+        height=1024,
+        count=3,
+        dtype="uint8",
+        crs="EPSG:31983",
+        transform=Affine(1.0, 0.0, 333000.0, 0.0, -1.0, 7433000.0),
+        tiled=True,
+        blockxsize=256,
+        blockysize=256,
+    ) as dst:
+        dst.write(rng.integers(0, 256, size=(3, 1024, 1024), dtype=np.uint8))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) * 6 // 10])
+    scenario = tmp_path / "cut.toml"
+    scenario.write_text(
+        f'name = "cut"\n[map]\nsource = "file"\npath = "{path}"\n'
+        "[flight]\nwaypoints_deg = [[-23.2, -45.9, 300.0], [-23.199, -45.9, 300.0]]\n"
+    )
+    proc = _harness("run", str(scenario), "--results", str(tmp_path / "runs"), "--quiet", cwd=REPO)
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert str(path) in proc.stderr and "block row" in proc.stderr
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())

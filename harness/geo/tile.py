@@ -245,9 +245,21 @@ class MapTile:
         reads slice it (and average with OpenCV's area interpolation instead of GDAL's) instead of
         decoding blocks again."""
         if self._pixels is None:
-            if self._has_mask:
-                self._valid = self._read_valid(None)
-            self._pixels = self.read_all()
+            try:
+                if self._has_mask:
+                    self._valid = self._read_valid(None)
+                self._pixels = self.read_all()
+            except RasterioIOError as exc:
+                raise MapError(f"{self.path}: cannot decode the image ({self._first_bad_block()}): {exc}") from None
+
+    def _first_bad_block(self) -> str:
+        """Which internal block fails to decode (a truncated or corrupt file), for the error message."""
+        for (row, col), window in self._dataset.block_windows(1):
+            try:
+                self._dataset.read(window=window)
+            except RasterioIOError:
+                return f"block row {row}, column {col}: pixels from ({window.col_off}, {window.row_off})"
+        return "no single block fails on its own"
 
     def _check_window(self, col0: int, row0: int, width: int, height: int) -> None:
         if col0 < 0 or row0 < 0 or col0 + width > self.width or row0 + height > self.height:
