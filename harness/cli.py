@@ -363,6 +363,27 @@ def synth(
     _out.print(f"written to [bold]{out}[/]")
 
 
+@app.command()
+def cache(
+    clear: Annotated[
+        bool, typer.Option("--clear", help="Delete everything in the cache (it is rebuilt on demand).")
+    ] = False,
+) -> None:
+    """Show what the cache folder ($HARNESS_CACHE_DIR or ~/.cache/harness) holds and its size, or clear it:
+    generated synthetic tiles, GHDL cosimulation builds and tables, synthesis reports."""
+    from harness.geo.source import cache_dir
+    from harness.io.cache import cache_entries, clear_cache
+
+    if clear:
+        freed = clear_cache()
+        _out.print(f"cleared {cache_dir()}: {freed / 2**20:.1f} MiB freed")
+        return
+    entries = cache_entries()
+    rows = tuple((e.path.name, f"{e.bytes / 2**20:.1f}", str(e.files)) for e in entries)
+    _print_table(f"cache {cache_dir()}", ("item", "size (MiB)", "files"), rows)
+    _out.print(f"total {sum(e.bytes for e in entries) / 2**20:.1f} MiB; `harness cache --clear` deletes it")
+
+
 def _click_exceptions() -> list[Any]:
     """The exception modules of the click typer runs on: its own copy (typer >= 0.26) and/or click."""
     modules = []

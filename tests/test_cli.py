@@ -155,3 +155,29 @@ def test_a_truncated_geotiff_fails_before_the_flight_naming_the_file_and_block(t
     assert "Traceback" not in proc.stderr
     assert str(path) in proc.stderr and "block row" in proc.stderr
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+def test_cache_lists_its_items_with_their_sizes_and_clears_them(tmp_path: Path) -> None:
+    import os
+
+    cache = tmp_path / "cache"
+    (cache / "rtl").mkdir(parents=True)
+    (cache / "rtl" / "table.json").write_bytes(b"x" * 3 * 2**20)
+    (cache / "synthetic-abc-map.tif").write_bytes(b"y" * 2**20)
+    env = {**os.environ, "HARNESS_CACHE_DIR": str(cache)}
+    shown = subprocess.run(
+        [sys.executable, "-m", "harness", "cache"], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=60
+    )
+    assert shown.returncode == 0, shown.stderr
+    assert "rtl" in shown.stdout and "3.0" in shown.stdout and "synthetic-abc-map.tif" in shown.stdout
+    assert "total 4.0 MiB" in shown.stdout
+    cleared = subprocess.run(
+        [sys.executable, "-m", "harness", "cache", "--clear"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        timeout=60,
+    )
+    assert cleared.returncode == 0 and "4.0 MiB freed" in cleared.stdout
+    assert cache.is_dir() and not any(cache.iterdir())
