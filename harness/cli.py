@@ -57,6 +57,16 @@ def _progress(quiet: bool) -> Iterator[Callable[[str, float, float], None] | Non
         yield update
 
 
+@contextmanager
+def _status(message: str, quiet: bool) -> Iterator[Callable[[str], None]]:
+    """A spinner with a changing message on stderr, or a silent stand-in when quiet."""
+    if quiet:
+        yield lambda text: None
+        return
+    with _err.status(message) as status:
+        yield lambda text: status.update(text)
+
+
 def _print_table(
     title: str, columns: tuple[str, ...], rows: tuple[tuple[str, ...], ...], console: Console | None = None
 ) -> None:
@@ -239,13 +249,14 @@ def train(
     report: Annotated[Path, typer.Option("--report", help="Where to write the kernel-comparison table.")] = Path(
         "results/svr_kernels.md"
     ),
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress spinner.")] = False,
 ) -> None:
     """Train the SVR edge model (RBF, polynomial, linear compared), export the RBF model as JSON."""
     from harness.vision.svr import TrainingConfig
     from harness.vision.training import train_and_export
 
     config = TrainingConfig(n_train=n_train, n_test=n_test, seed=seed)
-    with _err.status("grid-searching three kernels"):
+    with _status("grid-searching three kernels", quiet):
         result = train_and_export(config, model, report)
     table = result.kernel_table()
     _print_table("SVR kernels (test set)", table.columns, table.rows)
@@ -266,6 +277,7 @@ def accuracy(
         list[str] | None,
         typer.Option("--detector", help="Only these edge detectors (repeatable; default: all, see `harness list`)."),
     ] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress spinner.")] = False,
 ) -> None:
     """Visual-fix accuracy with the TRUE pose as prior: every detector and matcher, level and banked frames,
     the camera seeing the map's own pixels (the easy case) and each scenario's other imagery (the synthetic
@@ -277,11 +289,9 @@ def accuracy(
     paths = scenarios or [DEFAULT_SCENARIO]
     loaded = [load_scenario(p) for p in paths]  # all validate before any flight
     rows = []
-    with _err.status("flying and matching") as status:
+    with _status("flying and matching", quiet) as status:
         for scenario in loaded:
-            rows += evaluate_accuracy(
-                scenario, progress=lambda label: status.update(f"done: {label}"), detectors=detector
-            )
+            rows += evaluate_accuracy(scenario, progress=lambda label: status(f"done: {label}"), detectors=detector)
     table = accuracy_table(rows)
     _print_table("visual-fix accuracy (true pose as prior)", table.columns, table.rows)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -340,6 +350,7 @@ def synth(
     simulate: Annotated[
         bool, typer.Option("--simulate", help="Also simulate each netlist on the 512 windows (Verilator or Icarus).")
     ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress spinner.")] = False,
 ) -> None:
     """FPGA area of the classifier architectures: GHDL synthesis, Yosys synth_xilinx (xc7). Writes a Markdown table."""
     from harness.hw.synth import area_markdown, area_table, simulate_netlist, synthesize
@@ -347,14 +358,14 @@ def synth(
     from harness.io.results import write_text_atomic
 
     names = arch or list(ARCHITECTURES)
-    with _err.status("synthesising") as status:
+    with _status("synthesising", quiet) as status:
         reports = []
         for name in names:
-            status.update(f"synthesising {name}")
+            status(f"synthesising {name}")
             reports.append(synthesize(name, use_cache=not force))
         checks = []
         for name in names if simulate else []:
-            status.update(f"simulating the {name} netlist")
+            status(f"simulating the {name} netlist")
             checks.append(simulate_netlist(name))
     table = area_table(reports)
     _print_table("FPGA area (Yosys synth_xilinx, xc7)", table.columns, table.rows)

@@ -181,3 +181,9 @@ def test_cache_lists_its_items_with_their_sizes_and_clears_them(tmp_path: Path) 
     )
     assert cleared.returncode == 0 and "4.0 MiB freed" in cleared.stdout
     assert cache.is_dir() and not any(cache.iterdir())
+
+
+@pytest.mark.parametrize("command", ["run", "reproduce", "hardware", "train", "accuracy", "synth"])
+def test_every_command_that_draws_progress_offers_quiet(command: str, tmp_path: Path) -> None:
+    proc = _harness(command, "--help", cwd=tmp_path)
+    assert proc.returncode == 0 and "--quiet" in proc.stdout
