@@ -27,7 +27,7 @@ __all__ = ["app", "main"]
 app = typer.Typer(
     help="GNSS-denied UAV navigation benchmark: fly a mission over a map tile and tabulate the results.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 # Piped output (CI logs, `| tee`) gets wide tables instead of rich's 80-column default.

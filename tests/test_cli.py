@@ -187,3 +187,8 @@ def test_cache_lists_its_items_with_their_sizes_and_clears_them(tmp_path: Path) 
 def test_every_command_that_draws_progress_offers_quiet(command: str, tmp_path: Path) -> None:
     proc = _harness(command, "--help", cwd=tmp_path)
     assert proc.returncode == 0 and "--quiet" in proc.stdout
+
+
+def test_shell_completion_script_is_available(tmp_path: Path) -> None:
+    proc = _harness("--show-completion", "bash", cwd=tmp_path)
+    assert proc.returncode == 0 and "complete" in proc.stdout and "harness" in proc.stdout
