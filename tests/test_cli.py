@@ -192,3 +192,22 @@ def test_every_command_that_draws_progress_offers_quiet(command: str, tmp_path: 
 def test_shell_completion_script_is_available(tmp_path: Path) -> None:
     proc = _harness("--show-completion", "bash", cwd=tmp_path)
     assert proc.returncode == 0 and "complete" in proc.stdout and "harness" in proc.stdout
+
+
+def test_staging_folders_of_dead_processes_are_removed_by_the_next_run(tmp_path: Path) -> None:
+    """What a SIGKILL leaves: hidden .<run>.partial-<pid> folders. The next run into the same results
+    folder removes those whose process is gone and leaves a live one alone."""
+    import os
+
+    from harness.io.results import staged_dir
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    runs = tmp_path / "runs"
+    dead = runs / f".old-123.partial-{gone.pid}"
+    live = runs / f".other-456.partial-{os.getppid()}"
+    for folder in (dead, live):
+        (folder / "plots").mkdir(parents=True)
+    with staged_dir(runs / "new-789") as staging:
+        (staging / "table.md").write_text("x")
+    assert not dead.exists() and live.exists() and (runs / "new-789" / "table.md").exists()

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
 import shutil
 import subprocess
 import sys
@@ -65,6 +66,7 @@ def staged_dir(final: Path, *, overwrite: bool = False) -> Iterator[Path]:
         final.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(f"{final.parent}: cannot create the results folder: {exc.strerror}") from None
+    remove_stale_staging(final.parent)
     staging = final.parent / f".{final.name}.partial-{os.getpid()}"
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir()
@@ -80,6 +82,33 @@ def staged_dir(final: Path, *, overwrite: bool = False) -> Iterator[Path]:
         shutil.rmtree(retired, ignore_errors=True)
     else:
         staging.rename(final)
+
+
+_STAGING = re.compile(r"^\..+\.(partial|replaced)-(\d+)$")
+
+
+def remove_stale_staging(folder: Path) -> list[Path]:
+    """Delete the hidden staging folders (``.<run>.partial-<pid>``, ``.<run>.replaced-<pid>``) in
+    ``folder`` whose process is gone (killed by SIGKILL, a power cut); returns what was removed.
+    Folders of live processes are left alone."""
+    removed = []
+    for path in folder.iterdir() if folder.is_dir() else ():
+        match = _STAGING.match(path.name)
+        if match is None or not path.is_dir() or _alive(int(match.group(2))):
+            continue
+        shutil.rmtree(path, ignore_errors=True)
+        removed.append(path)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # another user's live process
+    return True
 
 
 def write_text_atomic(path: Path, text: str) -> None:
