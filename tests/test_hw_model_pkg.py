@@ -120,3 +120,17 @@ def test_file_list_is_in_compile_order() -> None:
     assert sources[0] == MODEL_PACKAGE_PATH
     assert all(p.is_file() and p.suffix == ".vhd" for p in sources)
     assert [p.name for p in sources][-1] == "edge_stream.vhd"  # instantiates the two classifiers
+
+
+def test_cosim_cache_key_changes_with_the_quantisation_not_only_the_model() -> None:
+    """A stale table was once served after a quantisation change (same model hash): the key must cover
+    the quantised constants themselves, and be stable otherwise."""
+    from harness.hw.cosim import cache_key
+
+    fixed = FixedPointModel.from_model(load_model())
+    assert cache_key(fixed) == cache_key(FixedPointModel.from_model(load_model()))
+    floored_lut = dataclasses.replace(fixed, exp_lut=fixed.exp_lut - 1)
+    other_alpha = dataclasses.replace(fixed, alpha_mag=fixed.alpha_mag + 1)
+    assert floored_lut.model_hash == fixed.model_hash
+    keys = {cache_key(fixed), cache_key(floored_lut), cache_key(other_alpha)}
+    assert len(keys) == 3

@@ -7,15 +7,16 @@ through ``edge_stream`` and returns the edge image. Both run cocotb outside pyte
 results back through a JSON file.
 
 Everything lives under ``harness.geo.source.cache_dir() / "rtl"``: the GHDL work library, built
-once per (model hash, RTL hash) in ``build/``, and the results, cached by model hash, RTL hash
-and architecture (and image hash for streams). The RTL hash covers every VHDL source but the
-generated package (the model hash covers that) and the bench module. The committed package in
-``hdl/generated`` is compiled when it matches the model; for another model a package is generated
-into ``src/<model hash>/`` under the same folder.
+once per :func:`cache_key` in ``build/``, and the results, cached by architecture and the same key
+(and image hash for streams). The key covers the generated model package's text (every quantised
+constant), every other VHDL source and the bench module (the RTL digest) and the GHDL version. The
+committed package in ``hdl/generated`` is compiled when it matches the model; for another model or
+quantisation a package is generated into ``src/<key>/`` under the same folder.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import json
@@ -37,6 +38,7 @@ from harness.geo.source import cache_dir
 from harness.hw import cosim_bench
 from harness.hw.timing import Architecture, get_architecture
 from harness.hw.vhdl_model import FILES_LIST, MODEL_PACKAGE_PATH, hdl_sources, render_model_package
+from harness.io.results import tool_version
 from harness.vision.fixedpoint import FixedPointModel
 from harness.vision.svr import SvrModel, load_model
 from harness.vision.windows import N_PATTERNS
@@ -47,6 +49,7 @@ __all__ = [
     "HDL_LIBRARY",
     "GHDL_ARGS",
     "rtl_digest",
+    "cache_key",
     "build",
     "classifier_generics",
     "run_bench",
@@ -94,12 +97,26 @@ def rtl_digest() -> str:
     return h.hexdigest()[:12]
 
 
+@functools.cache
+def _ghdl_version() -> str:
+    return tool_version("ghdl") or "no ghdl"
+
+
+def cache_key(fixed: FixedPointModel) -> str:
+    """What every cached build and result depends on: a digest of the generated model package (the
+    quantised constants themselves, not just the model they came from: a quantisation change with the
+    same model must miss), the RTL digest and the GHDL version."""
+    h = hashlib.sha256(render_model_package(fixed).encode("utf-8"))
+    h.update(_ghdl_version().encode("utf-8"))
+    return f"{h.hexdigest()[:12]}-{rtl_digest()}"
+
+
 def _package_source(fixed: FixedPointModel, folder: Path) -> Path:
     """The model package to compile: the committed one when it matches the model, else one written to ``folder``."""
     text = render_model_package(fixed)
     if MODEL_PACKAGE_PATH.is_file() and MODEL_PACKAGE_PATH.read_text(encoding="utf-8") == text:
         return MODEL_PACKAGE_PATH
-    path = folder / "src" / fixed.model_hash / MODEL_PACKAGE_PATH.name
+    path = folder / "src" / cache_key(fixed) / MODEL_PACKAGE_PATH.name
     if not path.is_file():
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text, encoding="utf-8")
@@ -109,7 +126,7 @@ def _package_source(fixed: FixedPointModel, folder: Path) -> Path:
 def build(fixed: FixedPointModel) -> Path:
     """The GHDL work library of all entities for ``fixed`` (built once; cached); returns its folder."""
     folder = _rtl_folder()
-    target = folder / "build" / f"{fixed.model_hash}-{rtl_digest()}"
+    target = folder / "build" / cache_key(fixed)
     if (target / f"{HDL_LIBRARY}-obj08.cf").is_file():
         return target
     package = _package_source(fixed, folder)
@@ -212,7 +229,7 @@ def characterise(arch: str, model: SvrModel | None = None) -> Characterisation:
     """Drive ``arch`` (N1, N3, N9, ROM) through the 512 windows in pattern order, back to back (cached)."""
     spec = get_architecture(arch)
     fixed = FixedPointModel.from_model(model if model is not None else load_model())
-    cached = _rtl_folder() / f"characterise-{spec.id}-{fixed.model_hash}-{rtl_digest()}.json"
+    cached = _rtl_folder() / f"characterise-{spec.id}-{cache_key(fixed)}.json"
     if cached.is_file():
         data, hit = json.loads(cached.read_text(encoding="utf-8")), True
     else:
@@ -255,7 +272,7 @@ def stream_image(binary: np.ndarray, arch: str = "rom", model: SvrModel | None =
     fixed = FixedPointModel.from_model(model if model is not None else load_model())
     height, width = image.shape
     image_hash = hashlib.sha256(repr(image.shape).encode() + image.tobytes()).hexdigest()[:16]
-    cached = _rtl_folder() / f"stream-{spec.id}-{fixed.model_hash}-{rtl_digest()}-{image_hash}.npy"
+    cached = _rtl_folder() / f"stream-{spec.id}-{cache_key(fixed)}-{image_hash}.npy"
     if cached.is_file():
         return np.asarray(np.load(cached), dtype=np.uint8)
     with tempfile.TemporaryDirectory(dir=_rtl_folder()) as tmp:

@@ -44,9 +44,19 @@ def test_illegal_neurons_fail_elaboration(neurons: int, rtl: Path) -> None:
     assert f"NEURONS must be 1 (N#1), 3 (N#3) or 9 (N#9), got {neurons}" in run.stdout + run.stderr
 
 
+@pytest.fixture(scope="module")
+def own_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A cache folder of this module's own, so the first characterisation is a miss whatever ran before
+    (an rtl-* detector test fills the session's cache with the same tables)."""
+    return tmp_path_factory.mktemp("characterise-cache")
+
+
 @pytest.mark.parametrize("arch", ARCHS, ids=IDS)
-def test_characterise(arch: Architecture, fixed: FixedPointModel) -> None:
+def test_characterise(
+    arch: Architecture, fixed: FixedPointModel, own_cache: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """cosim.characterise: the model's decisions and acc + bias, the formula's cycles, then a cache hit."""
+    monkeypatch.setenv("HARNESS_CACHE_DIR", str(own_cache))
     first = characterise(arch.id)
     assert not first.cache_hit
     np.testing.assert_array_equal(first.decisions, fixed.classify(all_patterns()))
