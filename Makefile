@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	@touch $(STAMP)
 
-demo: $(STAMP) ghdl
+demo: ghdl $(STAMP)
 	$(BIN)/harness run scenarios/default.toml
 
 # Install a Debian package with apt when its command is missing and apt is usable (as root),
