@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
@@ -34,3 +35,39 @@ def write_tiff() -> WriteTiff:
 def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
     """Generated tiles go to a per-session folder, never the user's cache."""
     monkeypatch.setenv("HARNESS_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+
+
+# CI sets HARNESS_REQUIRE_HARDWARE=1 (.ci/run): a hardware test skipped for a missing tool (GHDL, Yosys,
+# a netlist simulator) is then a failure, so CI can never go green without them. Users without the
+# tools get the skips, each with its install command.
+_HARDWARE_WORDS = ("ghdl", "yosys", "verilator", "iverilog")
+
+
+def _hardware_skip(report: pytest.CollectReport | pytest.TestReport) -> str | None:
+    if not (report.skipped and os.environ.get("HARNESS_REQUIRE_HARDWARE") == "1"):
+        return None
+    reason = str(report.longrepr[-1] if isinstance(report.longrepr, tuple) else report.longrepr)
+    return reason if any(word in reason.lower() for word in _HARDWARE_WORDS) else None
+
+
+def _fail(report: pytest.CollectReport | pytest.TestReport, reason: str) -> None:
+    report.outcome = "failed"
+    report.longrepr = f"hardware test skipped but HARNESS_REQUIRE_HARDWARE=1: {reason}"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):  # type: ignore[no-untyped-def]
+    outcome = yield
+    report = outcome.get_result()
+    reason = _hardware_skip(report)
+    if reason is not None:
+        _fail(report, reason)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector: pytest.Collector):  # type: ignore[no-untyped-def]
+    outcome = yield
+    report = outcome.get_result()
+    reason = _hardware_skip(report)
+    if reason is not None:
+        _fail(report, reason)

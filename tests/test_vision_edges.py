@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -130,7 +131,16 @@ def test_window_order_and_border_convention() -> None:
     assert np.array_equal(direct, edges)
 
 
-@pytest.mark.parametrize("spec", detector_specs(), ids=[s.name for s in detector_specs()])
+NEEDS_GHDL = pytest.mark.skipif(
+    shutil.which("ghdl") is None, reason="GHDL is not installed: the rtl-* detectors cosimulate the VHDL (make ghdl)"
+)
+DETECTORS = [
+    pytest.param(spec, id=spec.name, marks=NEEDS_GHDL if spec.name.startswith("rtl-") else ())
+    for spec in detector_specs()
+]
+
+
+@pytest.mark.parametrize("spec", DETECTORS)
 def test_every_detector_finds_scene_edges_but_not_everywhere(spec, scene_gray: np.ndarray) -> None:
     edges = spec.factory().detect(scene_gray)
     assert edges.dtype == np.uint8 and set(np.unique(edges)) <= {0, 1}
@@ -139,7 +149,7 @@ def test_every_detector_finds_scene_edges_but_not_everywhere(spec, scene_gray: n
     assert spec.factory().detect(flat).sum() == 0
 
 
-@pytest.mark.parametrize("spec", detector_specs(), ids=[s.name for s in detector_specs()])
+@pytest.mark.parametrize("spec", DETECTORS)
 def test_detectors_ignore_the_outside_of_a_mask(spec, scene_gray: np.ndarray) -> None:
     mask = np.zeros_like(scene_gray)
     mask[100:300, 100:400] = 1
@@ -148,25 +158,19 @@ def test_detectors_ignore_the_outside_of_a_mask(spec, scene_gray: np.ndarray) ->
     assert edges[103:297, 103:397].sum() > 0
 
 
+@NEEDS_GHDL
 @pytest.mark.parametrize("name", ["rtl-N1", "rtl-N3", "rtl-N9", "rtl-rom"])
 def test_rtl_detectors_reproduce_the_fixed_point_model(name: str, scene_gray: np.ndarray) -> None:
-    import shutil
-
-    if shutil.which("ghdl") is None:
-        pytest.skip("GHDL is not installed: the rtl-* detectors cosimulate the VHDL")
     rtl, fixed = make_detector(name), make_detector("svr-fixed")
     assert isinstance(rtl, WindowDetector) and isinstance(fixed, WindowDetector)
     assert np.array_equal(rtl.truth_table, fixed.truth_table)
     assert np.array_equal(rtl.detect(scene_gray), fixed.detect(scene_gray))
 
 
+@NEEDS_GHDL
 def test_streaming_rtl_mode_gives_the_same_edges_as_the_table(scene_gray: np.ndarray) -> None:
-    import shutil
-
     from harness.vision.edges.rtl import streamed_detector
 
-    if shutil.which("ghdl") is None:
-        pytest.skip("GHDL is not installed: the streaming mode simulates the VHDL wrapper")
     crop = np.ascontiguousarray(scene_gray[100:148, 200:264])
     mask = np.zeros_like(crop)
     mask[4:44, 6:60] = 1
