@@ -300,8 +300,7 @@ def _predicted_fix_sigma_m(estimate: Estimate, registration_sigma_m: float) -> f
 
 def _fix_north_east(pipeline: AvlPipeline, fix: AvlFix) -> np.ndarray:
     """The fix's position as local (north, east) metres in the pipeline's ENU frame."""
-    enu = pipeline.enu.from_geodetic(np.array(fix.lat_rad), np.array(fix.lon_rad), np.array(0.0)).reshape(3)
-    return np.array([enu[1], enu[0]])
+    return pipeline.enu.ground_en_m(fix.lat_rad, fix.lon_rad)[::-1]
 
 
 def horizontal_errors_m(solution: NavSolution, trajectory: Trajectory, enu: EnuFrame) -> np.ndarray:

@@ -16,7 +16,6 @@ import numpy as np
 
 from harness.eval.metrics import fix_errors_m
 from harness.eval.tables import Table
-from harness.geo.frames import EnuFrame
 from harness.geo.source import registration_sigma_m
 from harness.mission import StageClock, fly_and_render, matching_grid
 from harness.scenario import Scenario
@@ -104,7 +103,7 @@ def evaluate_accuracy(
             grid_gsd = sortie.tiles.reference.gsd_m * grid.decimation
             valid = [f for f in sortie.frames if f.valid]
             level = np.array([max(abs(f.pose.rpy_rad[0]), abs(f.pose.rpy_rad[1])) < LEVEL_LIMIT_RAD for f in valid])
-            truth_ne = np.array([_north_east(sortie.enu, f.pose.lat_rad, f.pose.lon_rad) for f in valid])
+            truth_en = np.array([sortie.enu.ground_en_m(f.pose.lat_rad, f.pose.lon_rad) for f in valid])
             search_sigma = max(_SEARCH_SIGMA_M, _SEARCH_SIGMA_PX * grid_gsd)
             registration = registration_sigma_m(variant.map, sortie.tiles.reference)
             for name in names:
@@ -126,11 +125,9 @@ def evaluate_accuracy(
                     inside = np.array(
                         [
                             f.accepted
-                            and mahalanobis2(
-                                _north_east(sortie.enu, f.lat_rad, f.lon_rad) - truth, f.covariance_m2[::-1, ::-1]
-                            )
+                            and mahalanobis2(sortie.enu.ground_en_m(f.lat_rad, f.lon_rad) - truth, f.covariance_m2)
                             <= CHI2_2_95
-                            for f, truth in zip(fixes, truth_ne, strict=True)
+                            for f, truth in zip(fixes, truth_en, strict=True)
                         ],
                         dtype=bool,
                     )
@@ -155,11 +152,6 @@ def evaluate_accuracy(
                     if progress is not None:
                         progress(f"{variant.name} {imagery}: {name}/{matcher}")
     return rows
-
-
-def _north_east(enu: EnuFrame, lat_rad: float, lon_rad: float) -> np.ndarray:
-    east, north, _ = enu.from_geodetic(np.array(lat_rad), np.array(lon_rad), np.array(0.0)).reshape(3)
-    return np.array([north, east])
 
 
 def accuracy_table(rows: list[AccuracyRow]) -> Table:

@@ -26,9 +26,9 @@ def fix_errors_m(fixes: Sequence[AvlFix], frames: Sequence[CameraFrame], enu: En
         if not np.isfinite(fix.lat_rad):
             continue
         truth = by_index[fix.index].pose
-        a = enu.from_geodetic(np.array(fix.lat_rad), np.array(fix.lon_rad), np.array(0.0))
-        b = enu.from_geodetic(np.array(truth.lat_rad), np.array(truth.lon_rad), np.array(0.0))
-        out[i] = float(np.hypot(*(a - b)[..., :2].ravel()))
+        out[i] = float(
+            np.hypot(*(enu.ground_en_m(fix.lat_rad, fix.lon_rad) - enu.ground_en_m(truth.lat_rad, truth.lon_rad)))
+        )
     return out
 
 

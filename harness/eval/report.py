@@ -108,12 +108,13 @@ def _matcher_errors(run: NavRun, result: MissionResult) -> tuple[np.ndarray, np.
         if not np.isfinite(fix.lat_rad):
             continue
         pose, used = truth[fix.index], decision.pose_used
-        a = result.enu.from_geodetic(np.array(fix.lat_rad), np.array(fix.lon_rad), np.array(0.0)).reshape(3)
-        b = result.enu.from_geodetic(np.array(pose.lat_rad), np.array(pose.lon_rad), np.array(0.0)).reshape(3)
+        error_true_en = result.enu.ground_en_m(fix.lat_rad, fix.lon_rad) - result.enu.ground_en_m(
+            pose.lat_rad, pose.lon_rad
+        )
         offset_ne = attitude_offset_ne_m(
             rays, rotation_body_to_ned(pose.rpy_rad), pose.alt_m, rotation_body_to_ned(used.rpy_rad), used.alt_m
         )
-        error_en = (a - b)[:2] - offset_ne[::-1]  # east/north, as the fix covariance
+        error_en = error_true_en - offset_ne[::-1]  # east/north, as the fix covariance
         distance[i] = float(np.hypot(*error_en))
         m2[i] = mahalanobis2(error_en, fix.covariance_m2 + registration)
     return distance, m2

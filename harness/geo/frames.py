@@ -42,6 +42,10 @@ class EnuFrame:
         ecef = np.stack(np.broadcast_arrays(x, y, z), axis=-1) - self._origin_ecef
         return np.asarray(ecef @ self._rotation.T)
 
+    def ground_en_m(self, lat_rad: float, lon_rad: float) -> np.ndarray:
+        """(east, north) in metres of a point on the ellipsoid (height 0) at (lat_rad, lon_rad)."""
+        return np.asarray(self.from_geodetic(np.array(lat_rad), np.array(lon_rad), np.array(0.0)).reshape(3)[:2])
+
     def to_geodetic(self, enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Geodetic (lat_rad, lon_rad, h_m) of ENU points (..., 3) in metres."""
         ecef = np.asarray(enu_m, dtype=float) @ self._rotation + self._origin_ecef

@@ -118,6 +118,7 @@ class _Held:
     t_s: float
     z_ne_m: np.ndarray
     cov_ne_m2: np.ndarray
+    chol: np.ndarray  # Cholesky factor of cov_ne_m2
     v_ne_mps: np.ndarray
     v_cov_m2ps2: np.ndarray
 
@@ -150,17 +151,18 @@ class FixCorroborator:
         tighter than for independent fixes."""
         while self._held and t_s - self._held[0].t_s > self.config.window_s:
             self._held.popleft()
+        chol = np.linalg.cholesky(cov_ne_m2)
         best = math.inf
         for held in self._held:
             dt = t_s - held.t_s
             d = (z_ne_m - held.z_ne_m) - 0.5 * (v_ne_mps + held.v_ne_mps) * dt
             accel = self.config.accel_sigma_mps2 * dt * dt / 2.0
             shared = correlated_fraction * math.exp(-dt / correlation_s)
-            cross = np.linalg.cholesky(cov_ne_m2) @ np.linalg.cholesky(held.cov_ne_m2).T
+            cross = chol @ held.chol.T
             s = cov_ne_m2 + held.cov_ne_m2 - shared * (cross + cross.T)
             s += 0.5 * (v_cov_m2ps2 + held.v_cov_m2ps2) * dt * dt + np.eye(2) * accel**2
             best = min(best, mahalanobis2(d, s))
-        self._held.append(_Held(t_s, z_ne_m.copy(), cov_ne_m2.copy(), v_ne_mps.copy(), v_cov_m2ps2.copy()))
+        self._held.append(_Held(t_s, z_ne_m.copy(), cov_ne_m2.copy(), chol, v_ne_mps.copy(), v_cov_m2ps2.copy()))
         if best <= self._gate:
             return True, ""
         if math.isinf(best):
