@@ -7,15 +7,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.eval.tables import Table
 from harness.geo.frames import EnuFrame
-from harness.geo.tile import MapTile
 from harness.sensors.camera import CameraFrame
 from harness.vision.avl import AvlFix
 
-__all__ = ["fix_errors_m", "FixStats", "fix_stats", "fix_table", "OUTLIER_M"]
-
-OUTLIER_M = 10.0  # an accepted fix further than this from the truth is an outlier
+__all__ = ["fix_errors_m"]
 
 
 def fix_errors_m(fixes: Sequence[AvlFix], frames: Sequence[CameraFrame], enu: EnuFrame) -> np.ndarray:
@@ -30,77 +26,6 @@ def fix_errors_m(fixes: Sequence[AvlFix], frames: Sequence[CameraFrame], enu: En
             np.hypot(*(enu.ground_en_m(fix.lat_rad, fix.lon_rad) - enu.ground_en_m(truth.lat_rad, truth.lon_rad)))
         )
     return out
-
-
-@dataclass(frozen=True)
-class FixStats:
-    """Visual-fix figures of one pipeline over a set of frames."""
-
-    pipeline: str
-    frames: int
-    attempted: int  # frames with a valid image
-    accepted: int
-    outliers: int  # accepted fixes more than OUTLIER_M off
-    median_m: float  # over accepted fixes
-    p95_m: float
-    median_px: float
-    latency_ms: float  # median per-frame wall time
-
-
-def fix_stats(
-    pipeline: str, fixes: Sequence[AvlFix], frames: Sequence[CameraFrame], enu: EnuFrame, tile: MapTile
-) -> FixStats:
-    """Summarise the fixes of one pipeline."""
-    errors = fix_errors_m(fixes, frames, enu)
-    accepted = np.array([f.accepted for f in fixes], dtype=bool)
-    attempted = sum(1 for f in frames if f.valid)
-    good = errors[accepted]
-    nan = float("nan")
-    median = float(np.median(good)) if good.size else nan
-    return FixStats(
-        pipeline=pipeline,
-        frames=len(frames),
-        attempted=attempted,
-        accepted=int(accepted.sum()),
-        outliers=int((good > OUTLIER_M).sum()),
-        median_m=median,
-        p95_m=float(np.percentile(good, 95)) if good.size else nan,
-        median_px=median / tile.gsd_m,
-        latency_ms=float(np.median([f.latency_s for f in fixes])) * 1e3 if fixes else nan,
-    )
-
-
-def fix_table(stats: Sequence[FixStats]) -> Table:
-    """One row per pipeline: acceptance, outliers and error of the accepted visual fixes."""
-    rows = []
-    for s in stats:
-        share = 100.0 * s.accepted / s.attempted if s.attempted else float("nan")
-        outlier_share = 100.0 * s.outliers / s.accepted if s.accepted else float("nan")
-        rows.append(
-            (
-                s.pipeline,
-                f"{s.attempted}",
-                f"{s.accepted} ({share:.0f}%)",
-                f"{s.outliers} ({outlier_share:.1f}%)",
-                f"{s.median_m:.2f}",
-                f"{s.median_px:.2f}",
-                f"{s.p95_m:.2f}",
-                f"{s.latency_ms:.1f}",
-            )
-        )
-    return Table.build(
-        (
-            "pipeline",
-            "frames tried",
-            "accepted",
-            f"outliers >{OUTLIER_M:g} m",
-            "median error (m)",
-            "median error (px)",
-            "p95 error (m)",
-            "latency (ms)",
-        ),
-        rows,
-    )
 
 
 PHASES = ("nominal", "scintillation", "jamming", "spoofing", "outage")
