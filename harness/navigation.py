@@ -40,7 +40,7 @@ from harness.sensors.gnss.receiver import GnssEpoch
 from harness.sensors.gnss.setup import receiver_inputs, simulate_gnss
 from harness.sensors.imu import ImuData, simulate_imu
 from harness.vision.avl import AvlFix, AvlPipeline
-from harness.vision.integrity import FixCorroborator
+from harness.vision.integrity import HPL_99_FACTOR, FixCorroborator
 
 __all__ = [
     "Sensors",
@@ -242,15 +242,17 @@ def run_vision(
     wall = 0.0
     rays = pipeline.camera.rays_body()
     registration = registration_sigma_m(scenario.map, pipeline.tile)
+    grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
+    exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
     every = scenario.output.rerun_every
     for i, frame in enumerate(frames):
         if frame.t_s > flt.end_s:
             break
         flt.advance_to(frame.t_s)
         estimate = flt.estimate()
-        fix = pipeline.process(
-            frame, estimate.pose, _predicted_fix_sigma_m(estimate, registration), keep_arrays=i % every == 0
-        )
+        corroborator.observe(frame.t_s, estimate.pose.v_ned_mps[0:2])
+        predicted_sigma = _predicted_fix_sigma_m(estimate, registration)
+        fix = pipeline.process(frame, estimate.pose, predicted_sigma, keep_arrays=i % every == 0)
         wall += fix.latency_s
         fixes.append(fix)
         if not fix.accepted:
@@ -260,6 +262,8 @@ def run_vision(
             north_east = _fix_north_east(pipeline, fix)
             footprint = math.sqrt(math.prod(pipeline.camera.nadir_footprint_m(estimate.pose.alt_m)))
             tau = matcher_correlation_s(footprint, float(np.hypot(*estimate.pose.v_ned_mps[0:2])))
+            # the filter's 99 % gate wider than the matcher's exclusion radius: a wrong peak would pass it
+            capture = HPL_99_FACTOR * predicted_sigma > exclusion_m
             corroborated, why = corroborator.check(
                 fix.t_capture_s,
                 north_east,
@@ -268,6 +272,7 @@ def run_vision(
                 estimate.cov[3:5, 3:5],
                 1.0 - MATCHER_WHITE_FRACTION,
                 tau,
+                min_separation_m=0.5 * footprint if capture else 0.0,
             )
             if corroborated:
                 flt.add(vision_measurement(fix, latency_s, rays, estimate.pose.rpy_rad, registration, tau))
@@ -285,7 +290,6 @@ def run_vision(
             reason = "" if record.reason == "accepted" else f"{record.reason} (NIS {record.nis:.3g})"
             pending[index] = replace(pending[index], stage="filter", used=used, reason=reason)
     decisions = [pending[f.index] for f in fixes]
-    grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     return NavRun(name, solution, fixes, latency_s, timing, wall, decisions, grid_gsd)
 
 

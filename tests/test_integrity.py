@@ -68,6 +68,61 @@ def test_fixes_older_than_the_window_do_not_corroborate() -> None:
     assert not ok and why.startswith("uncorroborated")
 
 
+def test_the_inertial_displacement_integrates_every_observed_velocity_not_only_the_endpoints() -> None:
+    """A 4 s turn from north to south and back, sampled at 2 Hz: the endpoints' trapezoid says 4 s x V,
+    the frames in between say the aircraft went south half of the time and ended where it started."""
+    c = FixCorroborator(CorroborationConfig(accel_sigma_mps2=0.0))
+    north, south = np.array([30.0, 0.0]), np.array([-30.0, 0.0])
+    c.check(0.0, np.zeros(2), R, north, P_V)
+    for t in (0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5):
+        c.observe(t, south if 1.0 <= t <= 3.0 else north)
+    ok, why = c.check(4.0, np.array([-30.0, 0.0]), R, north, P_V)  # 30 m north for 1 s, 30 m south for 2 s
+    assert ok, why
+    c = FixCorroborator(CorroborationConfig(accel_sigma_mps2=0.0))
+    c.check(0.0, np.zeros(2), R, north, P_V)
+    ok, _ = c.check(4.0, np.array([-30.0, 0.0]), R, north, P_V)  # no samples in between: 120 m north expected
+    assert not ok
+
+
+def test_velocity_samples_must_not_go_back_in_time() -> None:
+    c = FixCorroborator()
+    c.observe(1.0, V)
+    with pytest.raises(ValueError, match="back in time"):
+        c.observe(0.5, V)
+
+
+def test_an_independent_view_is_required_when_asked_same_ground_fixes_do_not_corroborate() -> None:
+    """A hovering vehicle: two fixes 0.5 s apart agree perfectly (the same wrong peak would too). Asked
+    for 10 m of separation, they do not corroborate each other; a consistent fix 12 m away does, also
+    from further back than window_s (up to capture_window_s)."""
+    still = np.zeros(2)
+    c = FixCorroborator(CorroborationConfig(window_s=5.0, capture_window_s=30.0, accel_sigma_mps2=0.0))
+    c.check(0.0, np.zeros(2), R, still, P_V)
+    ok, why = c.check(0.5, np.zeros(2), R, still, P_V, min_separation_m=10.0)
+    assert not ok and why.startswith("no independent view")
+    assert c.check(1.0, np.zeros(2), R, still, P_V)[0]  # without the demand, the same fix agrees
+    slow = np.array([0.6, 0.0])  # 12 m north in 20 s
+    c = FixCorroborator(CorroborationConfig(window_s=5.0, capture_window_s=30.0, accel_sigma_mps2=0.0))
+    c.check(0.0, np.zeros(2), R, slow, P_V)
+    for t in np.arange(0.5, 20.0, 0.5):
+        c.observe(float(t), slow)
+    ok, why = c.check(20.0, np.array([12.0, 0.0]), R, slow, P_V, min_separation_m=10.0)
+    assert ok, why
+    ok, why = c.check(20.5, np.array([12.3, 0.0]), R, slow, P_V)  # the same, not asked: only the last 5 s count
+    assert ok and why == ""
+    c = FixCorroborator(CorroborationConfig(window_s=5.0, capture_window_s=30.0, accel_sigma_mps2=0.0))
+    c.check(0.0, np.zeros(2), R, slow, P_V)
+    ok, why = c.check(20.0, np.array([12.0, 0.0]), R, slow, P_V)
+    assert not ok and why.startswith("uncorroborated (no other fix in the last 5 s)")
+
+
+def test_an_independent_but_inconsistent_view_does_not_corroborate() -> None:
+    c = FixCorroborator(CorroborationConfig(accel_sigma_mps2=0.0))
+    c.check(0.0, np.zeros(2), R, V, P_V)
+    ok, why = c.check(1.0, V * 1.0 + np.array([0.0, 40.0]), R, V, P_V, min_separation_m=10.0)
+    assert not ok and why.startswith("inconsistent")
+
+
 def test_attitude_offset_is_zero_for_the_true_attitude_and_h_tan_roll_for_a_roll_error() -> None:
     nadir = np.array([0.0, 0.0, 1.0])
     level = rotation_body_to_ned((0.0, 0.0, 0.3))

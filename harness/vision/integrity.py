@@ -6,22 +6,32 @@ its neighbours in time before the filter sees it:
 
 *Fix-to-fix consistency* (:class:`FixCorroborator`): the displacement between two fixes must match
 the inertial displacement over the same interval. With fixes ``z_i``, ``z_j`` (north, east, m) at
-capture times ``t_i > t_j`` and the filter's velocity estimates ``v_i``, ``v_j`` at those times::
+capture times ``t_i > t_j``, ``D`` the trapezoidal integral of the filter's velocity estimates
+sampled at every frame in between (:meth:`FixCorroborator.observe`), ``P_v`` the mean of the
+horizontal velocity covariances at ``t_i`` and ``t_j``::
 
-    d = (z_i - z_j) - (v_i + v_j) / 2 (t_i - t_j)
-    S = R_i + R_j - c rho (L_i L_j^T + L_j L_i^T) + P_v (t_i - t_j)^2 + (sigma_a (t_i - t_j)^2 / 2)^2 I
+    d = (z_i - z_j) - D(t_j, t_i)
+    S = R_i + R_j - c rho (L_i L_j^T + L_j L_i^T) + P_v (t_i - t_j)^2 + (sum_k sigma_a dt_k^2 / 2)^2 I
 
 (``L`` the Cholesky factors of the fix covariances, ``c`` the share of them that is correlated
-between frames with ``rho = exp(-dt / tau)``, as the filter models it)
+between frames with ``rho = exp(-dt / tau)``, as the filter models it; ``sigma_a`` an acceleration
+allowance for the trapezoid rule, summed over the sampling steps ``dt_k``), and
+``d^T S^-1 d <= chi2_2(0.99) = 9.210``. A fix is *corroborated* when some fix the matcher accepted
+in the last ``window_s`` seconds is consistent with it; only corroborated fixes are passed to the
+filter, whose own gate (innovation against the predicted covariance) and re-acquisition rule
+(several mutually consistent fixes in a row, never one) come next. The filter's estimate itself is
+deliberately not used here: it moves when fixes are applied, the velocity barely does.
 
-(``P_v`` the horizontal velocity covariance, ``sigma_a`` an acceleration allowance for the trapezoid
-rule in turns), and ``d^T S^-1 d <= chi2_2(0.99) = 9.210``. A fix is *corroborated* when some fix the
-matcher accepted in the last ``window_s`` seconds is consistent with it; only corroborated fixes are
-passed to the filter, whose own gate (innovation against the predicted covariance) and
-re-acquisition rule (several mutually consistent fixes in a row, never one) come next. Two wrong
-fixes rarely agree with each other and with the inertial motion, because a wrong peak lands at an
-unrelated place each time. The filter's estimate itself is deliberately not used here: it moves
-when fixes are applied, the velocity barely does.
+*Independent views when the filter cannot judge* (``min_separation_m``): two frames that see the
+same ground make the same matching error, a wrong peak included; on a hovering or slow vehicle, two
+consecutive wrong fixes agree with each other and with the inertial motion (measured on the
+replayed quadcopter log: pairs 0.5 and 1 s apart, 4 m and 41 m wrong, each pair within 0.8 m of
+each other). While the filter is tight that does no harm, since its own gate rejects a peak far
+from the prediction. But when its 99 % gate is wider than the matcher's exclusion radius, a wrong
+peak that beat every competitor of the search window also passes the gate, and its small
+covariance captures the filter. The caller then asks for ``min_separation_m`` (half a footprint):
+only a held fix at least that far from the new one on the ground, that is a view of mostly other
+ground, may corroborate it, looked for over the last ``capture_window_s``.
 
 *Integrity figures* of a navigation run against the truth (:func:`protection_levels_m`): the 99 %
 horizontal protection level ``HPL = 3.035 sqrt(lambda_max(P_h))`` (3.035 = sqrt(chi2_2(0.99))); an
@@ -100,16 +110,24 @@ def protection_levels_m(pos_cov_ned_m2: np.ndarray) -> np.ndarray:
 class CorroborationConfig:
     """Fix-to-fix consistency settings (see the module doc).
 
-    ``window_s``: how far back a corroborating fix may lie (s); ``accel_sigma_mps2``: allowance for
-    the trapezoidal displacement in manoeuvres (m/s^2); ``probability``: chi-square gate of ``d``.
+    ``window_s``: how far back a corroborating fix may lie (s); ``capture_window_s``: the same when an
+    independent view is asked for (s; a fast aircraft needs time to fly half a footprint);
+    ``accel_sigma_mps2``: allowance for the trapezoidal displacement in manoeuvres (m/s^2);
+    ``probability``: chi-square gate of ``d``.
     """
 
     window_s: float = 5.0
+    capture_window_s: float = 60.0
     accel_sigma_mps2: float = 1.0
     probability: float = 0.99
 
     def __post_init__(self) -> None:
-        if not (self.window_s > 0.0 and self.accel_sigma_mps2 >= 0.0 and 0.0 < self.probability < 1.0):
+        if not (
+            self.window_s > 0.0
+            and self.capture_window_s >= self.window_s
+            and self.accel_sigma_mps2 >= 0.0
+            and 0.0 < self.probability < 1.0
+        ):
             raise ValueError(f"invalid corroboration settings {self}")
 
 
@@ -119,17 +137,34 @@ class _Held:
     z_ne_m: np.ndarray
     cov_ne_m2: np.ndarray
     chol: np.ndarray  # Cholesky factor of cov_ne_m2
-    v_ne_mps: np.ndarray
     v_cov_m2ps2: np.ndarray
+    travel_ne_m: np.ndarray  # the velocity integral up to t_s
+    allowance_m: float  # the acceleration allowance summed up to t_s
 
 
 class FixCorroborator:
-    """Remembers the matcher-accepted fixes of the last ``window_s`` and tests each new one against them."""
+    """Remembers the matcher-accepted fixes of the last ``capture_window_s`` and tests each new one."""
 
     def __init__(self, config: CorroborationConfig | None = None) -> None:
         self.config = config or CorroborationConfig()
         self._gate = float(chi2.ppf(self.config.probability, 2))
         self._held: deque[_Held] = deque()
+        self._t_s = -math.inf
+        self._v_ne_mps = np.zeros(2)
+        self._travel_ne_m = np.zeros(2)
+        self._allowance_m = 0.0
+
+    def observe(self, t_s: float, v_ne_mps: np.ndarray) -> None:
+        """Add the filter's horizontal velocity (north, east, m/s) at ``t_s`` (s, not decreasing) to the
+        inertial displacement integral; call it at every frame, with or without a fix."""
+        if t_s < self._t_s:
+            raise ValueError(f"velocity samples must not go back in time ({t_s} s after {self._t_s} s)")
+        if math.isfinite(self._t_s):
+            dt = t_s - self._t_s
+            self._travel_ne_m = self._travel_ne_m + 0.5 * (v_ne_mps + self._v_ne_mps) * dt
+            self._allowance_m += self.config.accel_sigma_mps2 * dt * dt / 2.0
+        self._t_s = t_s
+        self._v_ne_mps = np.array(v_ne_mps, dtype=float)
 
     def check(
         self,
@@ -140,31 +175,47 @@ class FixCorroborator:
         v_cov_m2ps2: np.ndarray,
         correlated_fraction: float = 0.0,
         correlation_s: float = 1.0,
+        min_separation_m: float = 0.0,
     ) -> tuple[bool, str]:
         """Test a fix (capture time, north/east position in m relative to any fixed origin, its
         covariance, the filter's horizontal velocity and its covariance at that time) against the
-        held fixes, then hold it. Returns (corroborated, reason when not).
+        held fixes, then hold it. Returns (corroborated, reason when not). The velocity is
+        :meth:`observe`-d at ``t_s`` unless that was done already.
 
         ``correlated_fraction`` of each fix's covariance is a Gauss-Markov error of correlation time
         ``correlation_s`` shared by neighbouring frames (they see mostly the same ground): it cancels
         in the difference of two fixes by ``exp(-dt / correlation_s)``, so the gate is that much
-        tighter than for independent fixes."""
-        while self._held and t_s - self._held[0].t_s > self.config.window_s:
+        tighter than for independent fixes. ``min_separation_m`` > 0 asks for an independent view: only
+        held fixes at least that far away (m) from this one, within ``capture_window_s``, count."""
+        if t_s != self._t_s:
+            self.observe(t_s, v_ne_mps)
+        independent = min_separation_m > 0.0
+        window = self.config.capture_window_s if independent else self.config.window_s
+        while self._held and t_s - self._held[0].t_s > self.config.capture_window_s:
             self._held.popleft()
         chol = np.linalg.cholesky(cov_ne_m2)
         best = math.inf
         for held in self._held:
             dt = t_s - held.t_s
-            d = (z_ne_m - held.z_ne_m) - 0.5 * (v_ne_mps + held.v_ne_mps) * dt
-            accel = self.config.accel_sigma_mps2 * dt * dt / 2.0
+            if dt > window or (independent and np.hypot(*(z_ne_m - held.z_ne_m)) < min_separation_m):
+                continue
+            d = (z_ne_m - held.z_ne_m) - (self._travel_ne_m - held.travel_ne_m)
+            accel = self._allowance_m - held.allowance_m
             shared = correlated_fraction * math.exp(-dt / correlation_s)
             cross = chol @ held.chol.T
             s = cov_ne_m2 + held.cov_ne_m2 - shared * (cross + cross.T)
             s += 0.5 * (v_cov_m2ps2 + held.v_cov_m2ps2) * dt * dt + np.eye(2) * accel**2
             best = min(best, mahalanobis2(d, s))
-        self._held.append(_Held(t_s, z_ne_m.copy(), cov_ne_m2.copy(), chol, v_ne_mps.copy(), v_cov_m2ps2.copy()))
+        self._held.append(
+            _Held(t_s, z_ne_m.copy(), cov_ne_m2.copy(), chol, v_cov_m2ps2.copy(), self._travel_ne_m, self._allowance_m)
+        )
         if best <= self._gate:
             return True, ""
         if math.isinf(best):
-            return False, f"uncorroborated (no other fix in the last {self.config.window_s:g} s)"
+            if independent:
+                return False, (
+                    f"no independent view (the filter is too uncertain to judge a peak, and no fix at least "
+                    f"{min_separation_m:.3g} m away in the last {window:g} s)"
+                )
+            return False, f"uncorroborated (no other fix in the last {window:g} s)"
         return False, f"inconsistent with the inertial motion since earlier fixes (d^2 {best:.3g} > {self._gate:.3g})"
