@@ -168,14 +168,17 @@ def run_reference(scenario: Scenario, trajectory: Trajectory, sensors: Sensors, 
 
 REGISTRATION_TAU_S = 3600.0  # correlation time of the map's registration error: constant over a flight
 MATCHER_WHITE_FRACTION = 0.05  # share of a fix's matcher covariance taken as white (a numerical floor)
+HOVER_SPEED_MPS = 0.5  # ground speed (m/s) below which the matcher's error correlation time stops growing
 
 
 def matcher_correlation_s(footprint_m: float, ground_speed_mps: float) -> float:
     """Correlation time (s) of the matcher's errors: two frames see mostly the same ground, so their
     matching errors agree; the overlap falls about linearly to 0 once the aircraft has flown one
     footprint ``footprint_m``, and a Gauss-Markov process with the same correlation integral has
-    ``tau = footprint / (2 v)`` (measured lag-0.5 s correlation of normalised fix errors: 0.87 to 0.99)."""
-    return footprint_m / (2.0 * max(ground_speed_mps, 5.0))
+    ``tau = footprint / (2 v)`` (measured lag-0.5 s correlation of normalised fix errors: 0.87 to 0.99).
+    A hovering vehicle keeps seeing the same ground: below :data:`HOVER_SPEED_MPS` the speed is taken
+    as that, so ``tau`` is at most one footprint's worth of seconds, not unbounded."""
+    return footprint_m / (2.0 * max(ground_speed_mps, HOVER_SPEED_MPS))
 
 
 def vision_measurement(

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
+from harness.navigation import HOVER_SPEED_MPS, matcher_correlation_s
 from harness.sensors.camera import rotation_body_to_ned
 from harness.vision.integrity import (
     CHI2_2_99,
@@ -141,3 +142,15 @@ def test_protection_level_is_3035_times_the_largest_horizontal_sigma() -> None:
     cov[1, :2, :2] = [[2.0, 1.0], [1.0, 2.0]]  # eigenvalues 1 and 3
     cov[:, 2, 2] = 100.0  # vertical plays no part
     assert protection_levels_m(cov) == pytest.approx(HPL_99_FACTOR * np.sqrt([9.0, 3.0]))
+
+
+def test_matcher_errors_stay_correlated_while_hovering() -> None:
+    """tau = footprint / (2 v): a fixed-wing aircraft at 45 m/s under a 2 km footprint gives 22 s; a
+    quadcopter hovering under a 6 m footprint keeps seeing that ground, so two fixes 1 s apart share most
+    of their matching error (rho = exp(-1 / tau) > 0.8), however slowly it drifts."""
+    assert matcher_correlation_s(2000.0, 45.0) == pytest.approx(2000.0 / 90.0)
+    for speed in (0.0, 0.1, HOVER_SPEED_MPS):
+        tau = matcher_correlation_s(6.0, speed)
+        assert tau == pytest.approx(6.0 / (2.0 * HOVER_SPEED_MPS))
+        assert math.exp(-1.0 / tau) > 0.8
+    assert matcher_correlation_s(6.0, 3.0) == pytest.approx(1.0)
