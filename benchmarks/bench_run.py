@@ -1,24 +1,37 @@
-"""The default scenario's speed: wall time per stage against the simulated flight time, and peak memory.
+"""The default scenario's speed: wall time per stage against the simulated flight time, peak memory,
+and the whole run with its navigation runs on 1 and on 2 forked workers.
 
-Runs in one process; prints the real-time factor of the shared stages and of each pipeline's own
-vision + fusion, and the peak resident memory. Nothing is asserted.
+The tile is rendered into the cache first, so neither measured run pays for it. Prints the real-time
+factor of the shared stages and of each pipeline's own vision + fusion (from the 1-worker run), the
+peak resident memory, and the wall time of the whole run with 1 and 2 workers side by side (goal: 2
+workers <= 0.6x of 1). Nothing is asserted.
 """
 
 from __future__ import annotations
 
 import resource
 import sys
+import time
 
 from harness.eval.tables import Table
-from harness.mission import run_mission
-from harness.scenario import load_scenario
+from harness.geo.source import open_tiles
+from harness.mission import MissionResult, run_mission
+from harness.scenario import Scenario, load_scenario
 
 SHARED = ("tiles", "flight", "camera", "sensors", "matching grid")
 
 
+def _timed(scenario: Scenario, workers: int) -> tuple[MissionResult, float]:
+    start = time.perf_counter()
+    result = run_mission(scenario, workers=workers)
+    return result, time.perf_counter() - start
+
+
 def main(path: str) -> None:
     scenario = load_scenario(path)
-    result = run_mission(scenario)
+    open_tiles(scenario.map, scenario.seed, scenario.base_dir).close()  # into the cache, outside the measurement
+    result, wall_1 = _timed(scenario, 1)
+    _, wall_2 = _timed(scenario, 2)
     sim_s = float(result.flight.trajectory.duration_s)
     stages = result.clock.seconds
     shared = sum(stages.get(k, 0.0) for k in SHARED)
@@ -35,6 +48,10 @@ def main(path: str) -> None:
     print(Table.build(("stage", "wall (s)", "real-time factor"), rows).to_markdown())
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(f"peak resident memory: {peak_mib:.0f} MiB (goal < 1536 MiB)")
+    print(
+        f"whole run, tile cached: {wall_1:.1f} s with 1 worker, {wall_2:.1f} s with 2 "
+        f"({wall_2 / wall_1:.2f}x; goal <= 0.6x)"
+    )
 
 
 if __name__ == "__main__":

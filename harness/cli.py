@@ -179,6 +179,17 @@ def run(
             "--mavlink-allow-remote", help="Allow --mavlink to send to another machine, a broadcast or a serial port."
         ),
     ] = False,
+    workers: Annotated[
+        int,
+        typer.Option(
+            "--workers",
+            "-j",
+            min=1,
+            help="Processes for the navigation runs (INS only, INS + GNSS, one per pipeline), which are "
+            "independent once the frames and sensor records exist. The results do not depend on it; the "
+            "measured wall times per frame do, when the workers share cores.",
+        ),
+    ] = 1,
 ) -> None:
     """Fly SCENARIO once, run INS only, INS + GNSS and every compared vision pipeline on the same sensor
     records, and write results/runs/<name>-<hash>/ (tables, plots, run.rrd, telemetry.tlog, manifest)."""
@@ -204,7 +215,7 @@ def run(
     if not quiet:
         _err.print(f"scenario [bold]{loaded.name}[/] (hash {loaded.content_hash()}, seed {loaded.seed})")
     with _progress(quiet) as progress:
-        result = run_mission(loaded, progress)
+        result = run_mission(loaded, progress, workers)
     folder = write_run(result, results, repo=SOURCE_ROOT, overwrite=overwrite, plot_formats=formats)
     nav, summary = navigation_table(run_errors(result)), summary_table(result)
     _print_table(f"{loaded.name}: horizontal navigation error", nav.columns, nav.rows)

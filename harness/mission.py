@@ -18,6 +18,7 @@ import numpy as np
 from harness.errors import HarnessError, ScenarioError
 from harness.flight.jsbsim_flight import FlightResult, Waypoint, fly_script, fly_waypoints
 from harness.flight.log_replay import FlightLogError, log_trajectory, read_flight_log
+from harness.forked import Report, Task, run_tasks
 from harness.geo.frames import EnuFrame
 from harness.geo.source import TilePair, open_tiles, registration_sigma_m
 from harness.navigation import NavRun, Sensors, frame_windows, run_reference, run_vision, simulate_sensors
@@ -226,35 +227,45 @@ def fly_and_render(scenario: Scenario, clock: StageClock, progress: Progress | N
         tiles.close()
 
 
-def run_mission(scenario: Scenario, progress: Progress | None = None) -> MissionResult:
-    """Fly once, render the frames and the sensors once, then run every navigation configuration."""
+def run_mission(scenario: Scenario, progress: Progress | None = None, workers: int = 1) -> MissionResult:
+    """Fly once, render the frames and the sensors once, then run every navigation configuration.
+
+    The navigation runs are independent once the frames and sensor records exist: with ``workers`` > 1
+    they run on that many forked processes (:mod:`harness.forked`), with the same results."""
     clock = StageClock()
     pipelines = _pipelines(scenario, CameraModel.from_config(scenario.camera))  # bad names fail before the flight
     with fly_and_render(scenario, clock, progress) as sortie:
         traj = sortie.flight.trajectory
         with clock.stage("sensors"):
             sensors = simulate_sensors(scenario, traj, sortie.enu, stage_progress(progress, "GNSS"))
-        with clock.stage("fusion INS only"):
-            runs = [run_reference(scenario, traj, sensors, use_gnss=False)]
-        with clock.stage("fusion INS + GNSS"):
-            runs.append(run_reference(scenario, traj, sensors, use_gnss=True))
         with clock.stage("matching grid"):
             grid = matching_grid(sortie)
-        for spec in pipelines:
-            with clock.stage(f"map edges {spec.detector.name}"):
-                edges = grid.segment(spec.detector)
-            avl = AvlPipeline(
-                spec.detector,
-                edges,
-                sortie.tiles.reference,
-                sortie.enu,
-                sortie.camera,
-                # the filter models the attitude error, and the map's registration error as a state
-                AvlConfig(MatchConfig(spec.matcher), tilt_sigma_rad=0.0, map_sigma_m=0.0),
-            )
-            with clock.stage(f"vision + fusion {spec.name}"):
-                runs.append(
-                    run_vision(
+
+        def reference(use_gnss: bool) -> Task[tuple[NavRun, dict[str, float]]]:
+            def task(_: Report | None) -> tuple[NavRun, dict[str, float]]:
+                own = StageClock()
+                with own.stage("fusion INS + GNSS" if use_gnss else "fusion INS only"):
+                    run = run_reference(scenario, traj, sensors, use_gnss=use_gnss)
+                return run, own.seconds
+
+            return task
+
+        def vision(spec: PipelineSpec) -> Task[tuple[NavRun, dict[str, float]]]:
+            def task(report: Report | None) -> tuple[NavRun, dict[str, float]]:
+                own = StageClock()
+                with own.stage(f"map edges {spec.detector.name}"):
+                    edges = grid.segment(spec.detector)
+                avl = AvlPipeline(
+                    spec.detector,
+                    edges,
+                    sortie.tiles.reference,
+                    sortie.enu,
+                    sortie.camera,
+                    # the filter models the attitude error, and the map's registration error as a state
+                    AvlConfig(MatchConfig(spec.matcher), tilt_sigma_rad=0.0, map_sigma_m=0.0),
+                )
+                with own.stage(f"vision + fusion {spec.name}"):
+                    run = run_vision(
                         scenario,
                         spec.name,
                         avl,
@@ -263,9 +274,17 @@ def run_mission(scenario: Scenario, progress: Progress | None = None) -> Mission
                         sortie.frames,
                         spec.latency_s,
                         spec.timing,
-                        stage_progress(progress, f"vision {spec.name}"),
+                        stage_progress(report, f"vision {spec.name}"),
                     )
-                )
+                return run, own.seconds
+
+            return task
+
+        tasks = [reference(False), reference(True), *(vision(spec) for spec in pipelines)]
+        outcomes = run_tasks(tasks, workers, progress)
+        runs = [run for run, _ in outcomes]
+        for _, seconds in outcomes:
+            clock.seconds.update(seconds)
     return MissionResult(
         scenario,
         sortie.flight,

@@ -142,10 +142,15 @@ def test_every_frame_went_through_every_pipeline(first_run) -> None:
 
 
 def test_same_seed_same_table_and_new_seed_new_noise_same_flight(first_run, tmp_path: Path) -> None:
+    """The twin runs its navigation runs on two forked workers: the same numbers, bit for bit."""
     folder, scenario, result = first_run
-    twin = run_mission(load_scenario(_scenario(tmp_path, 3)))
+    twin = run_mission(load_scenario(_scenario(tmp_path, 3)), workers=2)
 
     assert navigation_table(run_errors(twin)) == navigation_table(run_errors(result))
+    assert [r.name for r in twin.runs] == [r.name for r in result.runs]
+    for a, b in zip(result.runs, twin.runs, strict=True):
+        assert np.array_equal(a.solution.lat_rad, b.solution.lat_rad) and np.array_equal(a.solution.cov, b.solution.cov)
+        assert [d.reason for d in a.decisions] == [d.reason for d in b.decisions]
     assert all(np.array_equal(a.image, b.image) for a, b in zip(result.frames, twin.frames, strict=True))
     other = run_mission(load_scenario(_scenario(tmp_path, 4)))
     assert np.array_equal(other.flight.trajectory.lat_rad, result.flight.trajectory.lat_rad)
