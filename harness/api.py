@@ -46,17 +46,19 @@ def run(
     seed: int | None = None,
     overrides: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
+    workers: int = 1,
 ) -> RunResult:
     """Fly ``scenario`` (a TOML file or a shipped scenario's name) with ``seed`` and ``overrides``
     (nested like the file, e.g. ``{"gnss": {"outages": [{"start_s": 30, "end_s": 90}]}}``) and return
-    its results. A bad override raises :class:`~harness.errors.ScenarioError` naming the key."""
+    its results. A bad override raises :class:`~harness.errors.ScenarioError` naming the key.
+    ``workers`` > 1 runs the navigation runs on that many forked processes (same results)."""
     loaded = load_scenario(scenario)
     changes = dict(overrides or {})
     if seed is not None:
         changes["seed"] = seed
     if changes:
         loaded = loaded.with_overrides(changes)
-    mission = run_mission(loaded, progress)
+    mission = run_mission(loaded, progress, workers)
     errors = run_errors(mission)
     return RunResult(
         loaded,
