@@ -8,6 +8,7 @@ the ``*_rad`` properties give radians to the rest of the harness.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -525,10 +526,45 @@ class Scenario(_Strict):
         """``<name>-<hash>``: the name of this scenario's run folder."""
         return f"{self.name}-{self.content_hash()}"
 
+    def named_files(self) -> dict[str, Path]:
+        """Every file the scenario names, resolved, by its key: map, camera imagery, JSBSim script,
+        flight log, SVR model, and a user aircraft's definition."""
+        found = {
+            "map.path": self.map.path,
+            "map.camera_path": self.map.camera_path,
+            "flight.script": self.flight.script,
+            "flight.log": self.flight.log,
+            "pipelines.svr_model": self.pipelines.svr_model,
+        }
+        aircraft = self.flight.aircraft
+        if self.flight.aircraft_dir is not None:
+            found["flight.aircraft_dir"] = self.flight.aircraft_dir / aircraft / f"{aircraft}.xml"
+        return {key: self.resolve(path) for key, path in found.items() if path is not None}
+
     def content_hash(self) -> str:
-        """12 hex digits of SHA-256 over the normalised scenario (independent of key order and comments)."""
-        text = json.dumps(self.normalised(), sort_keys=True, separators=(",", ":"))
+        """12 hex digits of SHA-256 over the settings that differ from their defaults (so the key order,
+        comments, and defaults written out or left out do not matter, and a new setting with a default
+        leaves every existing scenario's hash alone) and over the contents of every file the scenario
+        names (:meth:`named_files`: an edited map, log or model is another scenario)."""
+        files = {key: _file_sha256(path) for key, path in self.named_files().items()}
+        settings = self.model_dump(mode="json", exclude_defaults=True)
+        text = json.dumps({"settings": settings, "files": files}, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
+
+
+def _file_sha256(path: Path) -> str:
+    """SHA-256 (hex) of a file's bytes, remembered while its size and modification time stay the same."""
+    stat = path.stat()
+    return _sha256_of(path, stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=64)
+def _sha256_of(path: Path, size: int, mtime_ns: int) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def _merged(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from harness.errors import ScenarioError
 from harness.resources import SCENARIOS_DIR
 from harness.rng import generator
 from harness.scenario import list_scenarios, load_scenario
+from harness.vision.svr import DEFAULT_MODEL_PATH as SHIPPED_MODEL
 
 from .conftest import REPO
 
@@ -47,6 +48,27 @@ def test_hash_ignores_formatting_but_not_values(tmp_path: Path) -> None:
     assert a.content_hash() == b.content_hash()
     assert a.content_hash() != c.content_hash()
     assert len(a.content_hash()) == 12
+
+
+def test_hash_ignores_defaults_written_out(tmp_path: Path) -> None:
+    """Spelling out a default (the truth rate, the IMU grade) is the same scenario; changing it is not."""
+    a = load_scenario(_write(tmp_path, GOOD, "a.toml"))
+    b = load_scenario(_write(tmp_path, GOOD + '[imu]\ngrade = "industrial"\nrate_hz = 200.0\n', "b.toml"))
+    c = load_scenario(_write(tmp_path, GOOD + '[imu]\ngrade = "consumer"\n', "c.toml"))
+    assert a.content_hash() == b.content_hash() != c.content_hash()
+
+
+def test_hash_covers_the_contents_of_the_files_a_scenario_names(tmp_path: Path) -> None:
+    """The same text naming an edited SVR model (or map, log, script) is another scenario."""
+    model = tmp_path / "model.json"
+    model.write_text(SHIPPED_MODEL.read_text())
+    text = GOOD + '[pipelines]\nsvr_model = "model.json"\n'
+    before = load_scenario(_write(tmp_path, text, "m.toml"))
+    assert before.named_files() == {"pipelines.svr_model": model.resolve()}
+    first = before.content_hash()
+    assert load_scenario(_write(tmp_path, text, "m2.toml")).content_hash() == first  # same bytes, same hash
+    model.write_text(SHIPPED_MODEL.read_text().replace("{", "{ ", 1))
+    assert load_scenario(_write(tmp_path, text, "m.toml")).content_hash() != first
 
 
 BAD_CASES = {
