@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest bench ghdl yosys test-tools synth clean
+.PHONY: demo test lint typecheck pytest bench mutation ghdl yosys test-tools synth clean
 
 # Re-install only when the package definition or the pins changed. constraints.txt pins every
 # dependency to the versions the reference results (results/*.md) were made with.
@@ -54,8 +54,8 @@ test-tools:
 	$(call test_tool,yosys,yosys,it synthesises the GHDL netlists for area estimates)
 
 lint: $(STAMP)
-	$(BIN)/ruff check harness tests benchmarks
-	$(BIN)/ruff format --check harness tests benchmarks
+	$(BIN)/ruff check harness tests benchmarks tools
+	$(BIN)/ruff format --check harness tests benchmarks tools
 
 typecheck: $(STAMP)
 	$(BIN)/mypy harness
@@ -73,6 +73,13 @@ bench: $(STAMP) ghdl
 	$(BIN)/python benchmarks/bench_run.py default
 	$(BIN)/python benchmarks/bench_hw.py
 	$(BIN)/python benchmarks/bench_sweep.py
+
+# Mutation testing of the core model modules (mutmut, tools/mutation_report.py): each module is mutated
+# alone and each mutant runs only that module's tests that reach it; writes results/mutation.md.
+# About MUTATION_MINUTES on this project's two-core machine, niced; verdicts are kept in .cache/mutation/,
+# so a stopped run goes on where it was (rm -rf .cache/mutation for a fresh one).
+mutation: $(STAMP) ghdl
+	nice -n 15 $(BIN)/python tools/mutation_report.py --jobs 2
 
 clean:
 	rm -rf $(VENV) .cache results/runs

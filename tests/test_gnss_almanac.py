@@ -239,3 +239,14 @@ def test_moving_toa_with_consistent_elements_leaves_positions_unchanged(navcen: 
     other = Almanac(tuple(moved(e) for e in navcen.entries))
     for t_s in (TOA_S + shift_s / 2, TOA_S + shift_s / 2 + 3600.0):  # tk within half a week of both toa
         np.testing.assert_allclose(other.ecef_m(t_s), navcen.ecef_m(t_s), rtol=0, atol=POS_TOL_M)
+
+
+def test_kepler_solution_holds_up_to_the_documented_eccentricity(navcen: Almanac) -> None:
+    """The 12 Newton steps are documented as exact for e < 0.1; at e = 0.0999 the harness must still
+    agree with the reference's fixed-point iteration (solved to 1e-12 rad) within POS_TOL_M over a whole
+    orbit. A scheme contracting by about 2 e per step instead of Newton's quadratic convergence is left
+    up to 0.2^12 * e rad (3 to 6 mm at GPS radius) off there."""
+    alm = Almanac(tuple(dataclasses.replace(e, eccentricity=0.0999) for e in navcen.entries))
+    times = TOA_S + np.arange(0.0, 43200.0, 300.0)  # half a sidereal day: every mean anomaly
+    err = np.linalg.norm(alm.ecef_m(times) - np.stack([_reference(alm, float(t)) for t in times]), axis=-1)
+    assert err.max() < POS_TOL_M

@@ -21,6 +21,7 @@ from harness.sensors.gnss.almanac import (
     look_angles,
     ned_rotation,
     read_yuma,
+    walker_almanac,
 )
 
 LAT, LON, H = math.radians(-23.2), math.radians(-45.9), 1000.0
@@ -136,3 +137,87 @@ def test_frames_round_trip_and_look_angles() -> None:
     az, el, rng = look_angles(rx, LAT, LON, targets)
     assert el == pytest.approx([math.pi / 2, 0.0], abs=1e-9)
     assert float(az[1]) == pytest.approx(0.0, abs=1e-9) and rng == pytest.approx([2e7, 1e5])
+
+
+# --- aimed at mutants that survived the tests above (make mutation) -------------------------------
+
+
+def _dop_reference(az: np.ndarray, el: np.ndarray) -> np.ndarray:
+    """(G, P, H, V, T)DOP from the ENU unit vectors to the satellites and a clock column, written out."""
+    los = np.stack([np.cos(el) * np.sin(az), np.cos(el) * np.cos(az), np.sin(el)], axis=-1)
+    q = np.linalg.inv(np.hstack([los, np.ones((len(az), 1))]).T @ np.hstack([los, np.ones((len(az), 1))]))
+    d = np.diag(q)
+    return np.sqrt([d.sum(), d[:3].sum(), d[:2].sum(), d[2], d[3]])
+
+
+def test_dop_of_exactly_four_and_of_all_satellites_against_the_written_out_formula() -> None:
+    az = np.radians([0.0, 90.0, 180.0, 270.0, 45.0])
+    el = np.radians([20.0, 35.0, 50.0, 25.0, 80.0])
+    four = np.array([True, True, True, True, False])
+    d4 = dop(az, el, four)  # four is the least that solves position and clock
+    got = [float(d4.gdop), float(d4.pdop), float(d4.hdop), float(d4.vdop), float(d4.tdop)]
+    assert got == pytest.approx(_dop_reference(az[:4], el[:4]), rel=1e-12)
+    d_all = dop(az, el)  # used=None takes every satellite
+    got = [float(d_all.gdop), float(d_all.pdop), float(d_all.hdop), float(d_all.vdop), float(d_all.tdop)]
+    assert got == pytest.approx(_dop_reference(az, el), rel=1e-12)
+
+
+def test_dop_counts_satellites_per_epoch_of_a_batch() -> None:
+    az = np.radians(np.tile([0.0, 90.0, 180.0, 270.0, 45.0], (2, 1)))
+    el = np.radians(np.tile([20.0, 35.0, 50.0, 25.0, 80.0], (2, 1)))
+    used = np.array([[True, True, True, True, False], [True, True, True, False, False]])  # 4 and 3 satellites
+    pdop = dop(az, el, used).pdop
+    assert pdop.shape == (2,) and math.isfinite(pdop[0]) and math.isnan(pdop[1])
+    assert pdop[0] == pytest.approx(_dop_reference(az[0, :4], el[0, :4])[1], rel=1e-12)
+
+
+def test_yuma_integer_fields_are_ints_and_unknown_labels_are_skipped() -> None:
+    text = resources.files("harness").joinpath("data/alm_gps_ed259.txt").read_text(encoding="utf-8")
+    extra = text.replace("Health:", "Signal Flags:               0\nHealth:")  # a label this reader does not know
+    alm = read_yuma(extra)
+    assert alm.prns == tuple(range(1, 25))  # every block, not only up to the first unknown label
+    for e in alm.entries:
+        assert type(e.prn) is int and type(e.health) is int and type(e.week) is int
+
+
+def test_walker_constellation_positions_at_toa() -> None:
+    """24/3/1 at t = 0 (toa = 0): plane p has node 2 pi p / 3, slot s mean anomaly 2 pi (s / 8 + p / 24),
+    all healthy; circular, so the position is r (cos u cos O - sin u cos i sin O, ..., sin u sin i)."""
+    inc, sqrt_a = math.radians(56.0), 5440.617
+    alm = walker_almanac(24, 3, 1, inc, sqrt_a, first_prn=101, omega0_rad=0.2)
+    assert alm.healthy.all() and alm.prns == tuple(range(101, 125))
+    r = sqrt_a**2
+    expected = []
+    for k in range(24):
+        plane, slot = divmod(k, 8)
+        node = 0.2 + 2.0 * math.pi * plane / 3
+        u = 2.0 * math.pi * (slot / 8 + plane / 24)
+        expected.append(
+            [
+                r * (math.cos(u) * math.cos(node) - math.sin(u) * math.cos(inc) * math.sin(node)),
+                r * (math.cos(u) * math.sin(node) + math.sin(u) * math.cos(inc) * math.cos(node)),
+                r * math.sin(u) * math.sin(inc),
+            ]
+        )
+    np.testing.assert_allclose(alm.ecef_m(0.0), expected, rtol=0, atol=1e-6)
+
+
+def test_dense_shell_is_the_documented_walker_56_24_3_1() -> None:
+    shell = Almanac(constellation("gps-ed259+walker24").entries[24:])
+    assert {e.inclination_rad for e in shell.entries} == {math.radians(56.0)}
+    assert {e.sqrt_a_m05 for e in shell.entries} == {5440.617}
+    # phasing 1: the first satellite of each plane leads the previous plane's by 2 pi * 1 / 24
+    firsts = [shell.entries[8 * p].mean_anomaly_rad for p in range(3)]
+    assert np.diff(firsts) == pytest.approx([2.0 * math.pi / 24] * 2, abs=1e-15)
+
+
+def test_frames_are_vectorised() -> None:
+    lat = np.array([LAT, 0.3])
+    lon = np.array([LON, -1.2])
+    ecef = geodetic_to_ecef(lat, lon, np.array([H, 50.0]))
+    assert ecef.shape == (2, 3)
+    ned = ned_rotation(lat, lon)
+    assert ned.shape == (2, 3, 3)
+    for i in range(2):
+        np.testing.assert_array_equal(ecef[i], geodetic_to_ecef(lat[i], lon[i], [H, 50.0][i]))
+        np.testing.assert_array_equal(ned[i], ned_rotation(lat[i], lon[i]))
