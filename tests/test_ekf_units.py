@@ -1,0 +1,245 @@
+"""Fast unit checks of the mechanisation, the measurements and the filter's bookkeeping.
+
+Each check uses a few epochs of a synthetic IMU record (no flight), so ``make mutation`` can run them
+for every mutant of ``harness/fusion``. References are independent: scipy's rotations, WGS-84's
+published numbers and closed forms written out here. Tolerances are stated with their origin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from harness.fusion.measurement import BARO_BIAS_KEY, ErrorTerm, Measurement, baro_measurements
+from harness.fusion.strapdown import (
+    OMEGA_IE,
+    WGS84_A,
+    WGS84_E2,
+    X_SIZE,
+    imu_increments,
+    ned_offset,
+    normal_gravity,
+    offset_geodetic,
+    propagate,
+    radii,
+    rotation_matrices,
+    rotation_matrix,
+    rpy_from_dcm,
+    skew,
+)
+from harness.sensors.baro import BaroData
+from harness.sensors.imu import ImuData, get_grade
+
+LAT0 = math.radians(-23.2)
+LON0 = math.radians(-45.9)
+RATE_HZ = 200.0
+EPS = np.finfo(float).eps
+
+
+def imu_record(f_body: np.ndarray, w_body: np.ndarray, n: int = 41) -> ImuData:
+    """``n`` samples of constant readings at RATE_HZ (no error states)."""
+    t = np.arange(n) / RATE_HZ
+    f = np.tile(f_body, (n, 1))
+    w = np.tile(w_body, (n, 1))
+    zero = np.zeros((n, 3))
+    grade = get_grade("industrial")
+    return ImuData(t, f, w, zero, zero, np.zeros(3), np.zeros(3), np.eye(3), np.eye(3), grade, RATE_HZ)
+
+
+# --------------------------------------------------------------------------- geodesy and rotations
+
+
+def test_radii_and_normal_gravity_are_wgs84() -> None:
+    for lat in (0.0, LAT0, math.radians(60.0), math.pi / 2):
+        r_m, r_n = radii(lat)
+        w = 1.0 - WGS84_E2 * math.sin(lat) ** 2
+        assert float(r_n) == pytest.approx(WGS84_A / math.sqrt(w), rel=4 * EPS)
+        assert float(r_m) == pytest.approx(WGS84_A * (1.0 - WGS84_E2) / w**1.5, rel=4 * EPS)
+    # NIMA TR8350.2 (WGS-84) normal gravity on the ellipsoid, 10 digits as published
+    assert normal_gravity(0.0, 0.0) == pytest.approx(9.7803253359, abs=1e-10)
+    assert normal_gravity(math.pi / 2, 0.0) == pytest.approx(9.8321849378, abs=1e-10)
+    # its height expansion (TR8350.2 eq. 4-3): first-order gradient -2 g0 / a (1 + f + m - 2 f sin^2) and 3 g0 h^2 / a^2
+    f, m = 1.0 / 298.257223563, 0.00344978650684
+    for lat, h in ((LAT0, 400.0), (math.radians(60.0), 9000.0)):
+        g0 = normal_gravity(lat, 0.0)
+        s2 = math.sin(lat) ** 2
+        expected = g0 * (1.0 - 2.0 / WGS84_A * (1.0 + f + m - 2.0 * f * s2) * h + 3.0 * h**2 / WGS84_A**2)
+        assert normal_gravity(lat, h) == pytest.approx(expected, abs=1e-11)  # m rounded to 1e-14: 1e-14 * 2 h / a g
+
+
+def test_skew_rotations_and_euler_angles_against_scipy() -> None:
+    rng = np.random.default_rng(3)
+    for scale in (1.5, 1e-3, 3e-7):  # the last one takes the series branch (|a|^2 < 1e-12)
+        a = rng.standard_normal((5, 3)) * scale
+        expected = Rotation.from_rotvec(a).as_matrix()
+        np.testing.assert_allclose(rotation_matrices(a), expected, rtol=0, atol=8 * EPS)
+        for k in range(5):
+            np.testing.assert_allclose(rotation_matrix(a[k]), expected[k], rtol=0, atol=8 * EPS)
+            np.testing.assert_allclose(skew(a[k]) @ a[(k + 1) % 5], np.cross(a[k], a[(k + 1) % 5]), atol=8 * EPS)
+    rpy = np.array([[0.3, -0.2, 5.9], [-2.5, 1.2, 0.1], [0.0, 0.0, 3.5]])
+    c_nb = Rotation.from_euler("ZYX", rpy[:, ::-1]).as_matrix()
+    np.testing.assert_allclose(rpy_from_dcm(c_nb), rpy, rtol=0, atol=1e-13)
+    assert rpy_from_dcm(Rotation.from_euler("ZYX", [-0.5, 0.1, 0.2]).as_matrix())[2] == pytest.approx(
+        2.0 * math.pi - 0.5, abs=1e-13
+    )  # yaw in [0, 2 pi)
+
+
+def test_ned_offset_and_offset_geodetic_invert_each_other() -> None:
+    d = np.array([350.0, -420.0, 30.0])
+    lat, lon, h = offset_geodetic(LAT0, LON0, 400.0, d)
+    r_m, r_n = radii(LAT0)
+    # first order: north / (R_M + h), east / ((R_N + h) cos(mid latitude)), down = -dh
+    assert lat == pytest.approx(LAT0 + 350.0 / (float(r_m) + 400.0), abs=1e-15)
+    assert lon == pytest.approx(LON0 - 420.0 / ((float(r_n) + 400.0) * math.cos(0.5 * (LAT0 + lat))), abs=1e-15)
+    assert h == 370.0
+    # the inverse, to the d^2 / R of the reference-point radii (0.03 m at 0.55 km)
+    np.testing.assert_allclose(ned_offset(LAT0, LON0, 400.0, lat, lon, h), d, rtol=0, atol=0.05)
+    # across the antimeridian the longitude difference is wrapped
+    east = ned_offset(0.0, math.pi - 1e-6, 0.0, 0.0, -math.pi + 1e-6, 0.0)
+    assert east[1] == pytest.approx(2e-6 * WGS84_A, rel=1e-9) and east[0] == 0.0 and east[2] == 0.0
+    many = ned_offset(LAT0, LON0, 400.0, np.array([lat, LAT0]), np.array([lon, LON0]), np.array([h, 400.0]))
+    assert many.shape == (2, 3) and np.all(many[1] == 0.0)
+
+
+# --------------------------------------------------------------------------- mechanisation
+
+
+def test_increments_of_a_constant_rate_and_force_are_the_closed_form() -> None:
+    """Constant w and f in body axes: each epoch turns by exp([w T x]) and gains
+    dv = (T I + (1 - cos wT) / w^2 [w x] + (wT - sin wT) / w^3 [w x]^2) f (start body axes).
+    The sculling sum is the midpoint rule, off by n h^3 / 24 |w|^2 |f| (h the IMU interval)."""
+    w = np.array([0.3, -0.2, 0.5])
+    f = np.array([0.8, -1.1, -9.6])
+    inc = imu_increments(imu_record(f, w), substeps=4)
+    t = 4 / RATE_HZ
+    assert inc.period_s == t and inc.substeps == 4 and inc.dv.shape == (10, 3)
+    np.testing.assert_allclose(inc.t_s, np.arange(11) * t, rtol=0, atol=1e-15)
+    th = float(np.linalg.norm(w))
+    k = skew(w)
+    exact = (t * np.eye(3) + (1 - math.cos(th * t)) / th**2 * k + (th * t - math.sin(th * t)) / th**3 * k @ k) @ f
+    h = 1.0 / RATE_HZ
+    sculling = 4 * h**3 / 24 * th**2 * float(np.linalg.norm(f))
+    for j in range(10):
+        np.testing.assert_allclose(inc.dcm[j], Rotation.from_rotvec(w * t).as_matrix(), rtol=0, atol=16 * EPS)
+        np.testing.assert_allclose(inc.dtheta[j], w * t, rtol=0, atol=8 * EPS)
+        np.testing.assert_allclose(inc.dv[j], exact, rtol=0, atol=2 * sculling)
+    with pytest.raises(ValueError, match="substeps must be >= 1"):
+        imu_increments(imu_record(f, w), substeps=0)
+    with pytest.raises(ValueError, match="do not make one epoch"):
+        imu_increments(imu_record(f, w, n=4), substeps=4)
+
+
+def steady_readings(v_ned: np.ndarray, rpy: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body-axis readings that hold the velocity and attitude (in NED) constant at (LAT0, h), and C_nb.
+
+    dv/dt = f + g - (2 w_ie + w_en) x v = 0 and C_nb constant: w_ib = w_in = w_ie + w_en.
+    """
+    r_m, r_n = (float(r) + h for r in radii(LAT0))
+    w_ie = OMEGA_IE * np.array([math.cos(LAT0), 0.0, -math.sin(LAT0)])
+    w_en = np.array([v_ned[1] / r_n, -v_ned[0] / r_m, -v_ned[1] * math.tan(LAT0) / r_n])
+    f_ned = -np.array([0.0, 0.0, normal_gravity(LAT0, h)]) + np.cross(2.0 * w_ie + w_en, v_ned)
+    c_nb = Rotation.from_euler("ZYX", rpy[::-1]).as_matrix()
+    return c_nb.T @ f_ned, c_nb.T @ (w_ie + w_en), c_nb
+
+
+@pytest.mark.parametrize("v_ned", [(0.0, 0.0, 0.0), (45.0, 0.0, 0.0), (20.0, -40.0, 1.5)], ids=["rest", "north", "any"])
+def test_steady_flight_stays_steady_and_moves_by_v_t(v_ned: tuple[float, float, float]) -> None:
+    """With the readings of steady flight the velocity and attitude must not change over an epoch and the
+    position must advance by v T over the radii. The mechanisation's neglected terms are second order in
+    |w_in T| ~ 1.6e-6 rad (|f| T (w_in T)^2 ~ 5e-13 m/s), its round-off ~1e-14: 1e-10 m/s and 1e-12 rad are
+    far above both yet below every term of it (the smallest, the mid-epoch rotation of the increment,
+    is |f| T |w_in T| / 2 = 1.5e-7 m/s)."""
+    v = np.array(v_ned)
+    h = 400.0
+    f_b, w_b, c_nb = steady_readings(v, np.array([0.1, -0.05, 2.0]), h)
+    inc = imu_increments(imu_record(f_b, w_b, n=5), substeps=4)
+    x = np.zeros(X_SIZE)
+    x[0:3] = (LAT0, LON0, h)
+    x[3:6] = v
+    x[6:15] = c_nb.ravel()
+    terms = propagate(x, inc.dcm[0], inc.dv[0], inc.dtheta[0], inc.period_s)
+    t = inc.period_s
+    np.testing.assert_allclose(x[3:6], v, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(x[6:15].reshape(3, 3), c_nb, rtol=0, atol=1e-12)
+    r_m, r_n = (float(r) + h for r in radii(LAT0))
+    assert x[2] == pytest.approx(h - v[2] * t, abs=1e-10)
+    dh = -0.5 * v[2] * t  # radii at the mid-epoch height
+    ulps = 4 * np.spacing(abs(LAT0))  # a few roundings of a ~0.4 rad angle (0.35 nm)
+    assert x[0] == pytest.approx(LAT0 + v[0] * t / (r_m + dh), abs=ulps)
+    assert x[1] == pytest.approx(LON0 + v[1] * t / ((r_n + dh) * math.cos(0.5 * (LAT0 + x[0]))), abs=ulps)
+    # the terms handed to the Jacobian
+    assert terms.lat_rad == LAT0 and terms.gravity == normal_gravity(LAT0, h)
+    assert (terms.r_m, terms.r_n) == pytest.approx((r_m, r_n), rel=4 * EPS)
+    np.testing.assert_allclose(terms.c_nb, c_nb, rtol=0, atol=0)
+    np.testing.assert_allclose(terms.f_ned, c_nb @ f_b, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(terms.w_ie, OMEGA_IE * np.array([math.cos(LAT0), 0.0, -math.sin(LAT0)]), atol=1e-20)
+
+
+@pytest.mark.parametrize("v_ned", [(0.0, 0.0, 0.0), (20.0, -40.0, 1.5)], ids=["rest", "any"])
+def test_bias_estimates_are_removed_from_the_readings(v_ned: tuple[float, float, float]) -> None:
+    """Readings plus biases ba, bg with the same bias estimates in the state give the unbiased result to
+    second order: the largest neglected term is |bg T| |w T| |dv| ~ 2e-5 * 4e-3 * 0.2 = 1.6e-8 m/s here,
+    the first-order ones kept are 2e-5 * 0.2 / 2 = 2e-6 m/s (gyro bias x increment) and larger."""
+    v = np.array(v_ned)
+    f_b, w_b, c_nb = steady_readings(v, np.array([0.1, -0.05, 2.0]), 400.0)
+    turning = np.array([0.1, 0.15, -0.2])  # and a turn, so dtheta x (ba T) is not nil
+    ba, bg = np.array([0.05, -0.08, 0.1]), np.array([1e-3, -8e-4, 6e-4])
+    out = []
+    for bias in (False, True):
+        inc = imu_increments(imu_record(f_b + ba * bias, w_b + turning + bg * bias, n=5), substeps=4)
+        x = np.zeros(X_SIZE)
+        x[0:3] = (LAT0, LON0, 400.0)
+        x[3:6] = v
+        x[6:15] = c_nb.ravel()
+        x[15:18], x[18:21] = ba * bias, bg * bias
+        propagate(x, inc.dcm[0], inc.dv[0], inc.dtheta[0], inc.period_s)
+        out.append(x)
+    np.testing.assert_allclose(out[1][3:6], out[0][3:6], rtol=0, atol=5e-8)
+    np.testing.assert_allclose(out[1][6:15], out[0][6:15], rtol=0, atol=5e-9)  # (bg T)^2 and bg T |w T|
+
+
+# --------------------------------------------------------------------------- measurements
+
+
+def test_error_terms_need_a_positive_finite_correlation_time_and_take_any_gain_shape() -> None:
+    for tau in (0.0, -1.0, math.inf, math.nan):
+        with pytest.raises(ValueError, match="'iono.G07' needs a positive correlation time"):
+            ErrorTerm("iono.G07", tau, np.ones(3))
+    term = ErrorTerm("iono.G07", 1e-3, [[1, 2, 3]])
+    assert term.gain.dtype == np.float64 and term.gain.shape == (3,) and term.gain.tolist() == [1.0, 2.0, 3.0]
+
+
+def test_measurement_values_and_covariances_are_normalised_and_checked() -> None:
+    term = ErrorTerm("baro.bias", 300.0, [2.0])
+    m = Measurement(1.0, 1.0, "baro", [[412]], [[0.25]], errors=[term])  # type: ignore[arg-type]
+    assert m.value.dtype == np.float64 and m.value.shape == (1,) and m.cov.shape == (1, 1)
+    assert m.errors == (term,) and dict(m.extra) == {}
+    g = Measurement(2.0, 2.5, "gnss", (1, 2, 3), np.arange(9))
+    assert g.cov.shape == (3, 3) and g.cov[1, 2] == 5.0 and g.value.tolist() == [1.0, 2.0, 3.0]
+    with pytest.raises(ValueError, match=r"a gnss measurement needs a \(3,\) value and \(3, 3\) covariance"):
+        Measurement(1.0, 1.0, "gnss", np.zeros(3), np.eye(2))
+    with pytest.raises(ValueError, match=r"a gnss_vel measurement needs a \(3,\) value"):
+        Measurement(1.0, 1.0, "gnss_vel", np.zeros(2), np.eye(3))
+    with pytest.raises(ValueError, match="error terms a, c of a vision measurement need \\(2,\\) gains"):
+        errors = (ErrorTerm("a", 1.0, [1.0]), ErrorTerm("b", 1.0, [1.0, 0.0]), ErrorTerm("c", 1.0, [1.0, 0.0, 0.0]))
+        Measurement(1.0, 1.0, "vision", np.zeros(2), np.eye(2), errors=errors)
+    with pytest.raises(ValueError, match=r"arrival 0.5 s precedes capture 1.0 s"):
+        Measurement(1.0, 0.5, "vision", np.zeros(2), np.eye(2))
+
+
+def test_baro_measurements_carry_the_noise_and_the_shared_bias_state() -> None:
+    baro = BaroData(np.array([0.0, 0.04]), np.array([400.5, 401.0]), np.zeros(2), 0.5, 2.0, 300.0)
+    ms = baro_measurements(baro)
+    assert [(m.t_capture_s, m.t_arrival_s, m.kind, m.value.tolist()) for m in ms] == [
+        (0.0, 0.0, "baro", [400.5]),
+        (0.04, 0.04, "baro", [401.0]),
+    ]
+    for m in ms:
+        assert m.cov.tolist() == [[0.25]]
+        (term,) = m.errors
+        assert (
+            (term.key, term.tau_s, term.gain.tolist()) == (BARO_BIAS_KEY, 300.0, [2.0]) == ("baro.bias", 300.0, [2.0])
+        )
