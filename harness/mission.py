@@ -17,7 +17,7 @@ import numpy as np
 
 from harness.errors import HarnessError, ScenarioError
 from harness.flight.jsbsim_flight import FlightResult, Waypoint, fly_script, fly_waypoints
-from harness.flight.log_replay import FlightLogError, log_trajectory, read_flight_log
+from harness.flight.log_replay import FlightLogError, log_imu_samples, log_trajectory, read_flight_log
 from harness.forked import Report, Task, run_tasks
 from harness.geo.frames import EnuFrame
 from harness.geo.source import TilePair, open_tiles, registration_sigma_m
@@ -25,6 +25,7 @@ from harness.navigation import NavRun, Sensors, frame_windows, run_reference, ru
 from harness.rng import generator
 from harness.scenario import Scenario
 from harness.sensors.camera import CameraFrame, CameraModel, CameraRenderer
+from harness.sensors.imu import ImuData, recorded_imu
 from harness.vision.avl import AvlConfig, AvlPipeline, MatchingGrid
 from harness.vision.edges import EdgeDetector, make_detector
 from harness.vision.edges.rtl import architecture_of, streamed_detector
@@ -108,7 +109,8 @@ class MissionResult:
         return [r for r in self.runs if r.fixes]
 
 
-def _fly(scenario: Scenario, tiles: TilePair, progress: Progress | None) -> FlightResult:
+def _fly(scenario: Scenario, tiles: TilePair, progress: Progress | None) -> tuple[FlightResult, ImuData | None]:
+    """The truth flight, and the IMU recorded with it (a replayed log with imu.source = 'log'), else None."""
     cfg = scenario.flight
     lat_min, lat_max, lon_min, lon_max = tiles.reference.inner_latlon_box(_TILE_MARGIN_PX)
     if tiles.imagery is not tiles.reference:
@@ -128,13 +130,14 @@ def _fly(scenario: Scenario, tiles: TilePair, progress: Progress | None) -> Flig
         return _replay(scenario, inside, (lat_min, lat_max, lon_min, lon_max))
     aircraft_dir = scenario.resolve(cfg.aircraft_dir) if cfg.aircraft_dir else None
     if cfg.script is not None:
-        return fly_script(
+        scripted = fly_script(
             scenario.resolve(cfg.script),
             aircraft_dir=aircraft_dir,
             truth_rate_hz=cfg.truth_rate_hz,
             inside_tile=inside,
             progress=report,
         )
+        return scripted, None
     assert cfg.waypoints_deg is not None
     for i, (lat, lon, _) in enumerate(cfg.waypoints_deg):
         if not inside(math.radians(lat), math.radians(lon)):
@@ -146,7 +149,7 @@ def _fly(scenario: Scenario, tiles: TilePair, progress: Progress | None) -> Flig
                 f"lon {deg[2]:.5f}..{deg[3]:.5f} deg (the map tile{also}, less {_TILE_MARGIN_PX:g} px at the edges)"
             )
     waypoints = [Waypoint(np.radians(lat), np.radians(lon), alt) for lat, lon, alt in cfg.waypoints_deg]
-    return fly_waypoints(
+    flown = fly_waypoints(
         waypoints,
         cfg.speed_mps,
         aircraft=cfg.aircraft,
@@ -156,12 +159,14 @@ def _fly(scenario: Scenario, tiles: TilePair, progress: Progress | None) -> Flig
         inside_tile=inside,
         progress=report,
     )
+    return flown, None
 
 
 def _replay(
     scenario: Scenario, inside: Callable[[float, float], bool], box: tuple[float, float, float, float]
-) -> FlightResult:
-    """The truth of a replayed flight log; FlightLogError when it leaves the imagery or flies too low."""
+) -> tuple[FlightResult, ImuData | None]:
+    """The truth of a replayed flight log, and its recorded IMU when imu.source = 'log'; FlightLogError
+    when it leaves the imagery or flies too low, or the IMU asked for is not in the log."""
     cfg = scenario.flight
     assert cfg.log is not None
     wall0 = time.perf_counter()
@@ -188,7 +193,14 @@ def _replay(
             f"below the {MIN_REPLAY_HEIGHT_M:g} m a replay needs (the camera footprint); choose a window while "
             "airborne (flight.start_s, flight.end_s)"
         )
-    return FlightResult(trajectory=traj, legs=(), wall_time_s=time.perf_counter() - wall0, aircraft=f"log {path.name}")
+    imu = None
+    if scenario.imu.source == "log":
+        t, f, w = log_imu_samples(log, start_s=cfg.start_s, end_s=cfg.end_s, max_gap_s=cfg.max_gap_s)
+        imu = recorded_imu(t, f, w, traj.duration_s, scenario.imu.grade, scenario.imu.rate_hz)
+    flight = FlightResult(
+        trajectory=traj, legs=(), wall_time_s=time.perf_counter() - wall0, aircraft=f"log {path.name}"
+    )
+    return flight, imu
 
 
 @dataclass
@@ -200,6 +212,7 @@ class Sortie:
     flight: FlightResult
     camera: CameraModel
     frames: list[CameraFrame]
+    recorded_imu: ImuData | None = None  # the IMU recorded with a replayed log (imu.source = 'log')
 
 
 @contextmanager
@@ -213,7 +226,7 @@ def fly_and_render(scenario: Scenario, clock: StageClock, progress: Progress | N
             tiles.imagery.load()  # corrupt file fails here, before the flight
         enu = EnuFrame(*tiles.reference.center_latlon, 0.0)
         with clock.stage("flight"):
-            flight = _fly(scenario, tiles, progress)
+            flight, imu = _fly(scenario, tiles, progress)
         with clock.stage("camera"):
             renderer = CameraRenderer(
                 scenario.camera, tiles.imagery, tiles.reference, enu, generator(scenario.seed, "camera.noise")
@@ -222,7 +235,7 @@ def fly_and_render(scenario: Scenario, clock: StageClock, progress: Progress | N
                 flight.trajectory,
                 stage_progress(progress, "camera"),
             )
-        yield Sortie(tiles, enu, flight, renderer.model, frames)
+        yield Sortie(tiles, enu, flight, renderer.model, frames, imu)
     finally:
         tiles.close()
 
@@ -237,7 +250,9 @@ def run_mission(scenario: Scenario, progress: Progress | None = None, workers: i
     with fly_and_render(scenario, clock, progress) as sortie:
         traj = sortie.flight.trajectory
         with clock.stage("sensors"):
-            sensors = simulate_sensors(scenario, traj, sortie.enu, stage_progress(progress, "GNSS"))
+            sensors = simulate_sensors(
+                scenario, traj, sortie.enu, stage_progress(progress, "GNSS"), recorded_imu=sortie.recorded_imu
+            )
         with clock.stage("matching grid"):
             grid = matching_grid(sortie)
 

@@ -77,11 +77,19 @@ def _sensor_seed(scenario_seed: int, name: str) -> int:
 
 
 def simulate_sensors(
-    scenario: Scenario, trajectory: Trajectory, enu: EnuFrame, progress: Callable[[float, float], None] | None = None
+    scenario: Scenario,
+    trajectory: Trajectory,
+    enu: EnuFrame,
+    progress: Callable[[float, float], None] | None = None,
+    *,
+    recorded_imu: ImuData | None = None,
 ) -> Sensors:
-    """IMU, barometer and GNSS over the flight, each from its own seed."""
+    """IMU, barometer and GNSS over the flight, each from its own seed; ``recorded_imu`` (a replayed
+    log's own IMU) instead of a simulated one when given."""
     imu_cfg, baro_cfg = scenario.imu, scenario.baro
-    imu = simulate_imu(trajectory, imu_cfg.grade, imu_cfg.rate_hz, seed=_sensor_seed(scenario.seed, "imu"))
+    imu = recorded_imu or simulate_imu(
+        trajectory, imu_cfg.grade, imu_cfg.rate_hz, seed=_sensor_seed(scenario.seed, "imu")
+    )
     baro = simulate_baro(
         trajectory,
         baro_cfg.rate_hz,

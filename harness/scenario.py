@@ -420,6 +420,12 @@ class ImuConfig(_Strict):
         "industrial", description="'consumer' (MPU-6000 class), 'industrial' (ADIS16448), 'tactical' (ADIS16488)"
     )
     rate_hz: float = Field(200.0, ge=50.0, le=1000.0, description="sample rate, Hz")
+    source: Literal["simulated", "log"] = Field(
+        "simulated",
+        description="'simulated': synthesised from the trajectory with this grade's errors; 'log': the IMU "
+        "recorded in flight.log (needs flight.source = 'log'), resampled to rate_hz; grade is then what the "
+        "filter assumes of it",
+    )
 
 
 class BaroConfig(_Strict):
@@ -490,6 +496,15 @@ class Scenario(_Strict):
     output: OutputConfig = Field(default_factory=OutputConfig)
 
     _source_path: Path | None = PrivateAttr(None)
+
+    @model_validator(mode="after")
+    def _recorded_imu_needs_a_log(self) -> Scenario:
+        if self.imu.source == "log" and self.flight.source != "log":
+            raise ValueError(
+                "imu.source = 'log' uses the IMU recorded in flight.log: it needs flight.source = 'log'; "
+                "with a JSBSim flight use imu.source = 'simulated'"
+            )
+        return self
 
     @property
     def source_path(self) -> Path | None:

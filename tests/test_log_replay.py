@@ -19,14 +19,14 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from harness.errors import ScenarioError
 from harness.flight.jsbsim_flight import Waypoint, fly_waypoints
-from harness.flight.log_replay import FlightLogError, log_trajectory, read_flight_log
+from harness.flight.log_replay import FlightLogError, log_imu_samples, log_trajectory, read_flight_log
 from harness.flight.trajectory import Trajectory
 from harness.fusion import FilterConfig, StreamingFilter
 from harness.fusion.strapdown import ned_offset
 from harness.io.mavlink_out import write_trajectory_tlog
 from harness.resources import LOGS_DIR
 from harness.scenario import load_scenario
-from harness.sensors.imu import simulate_imu
+from harness.sensors.imu import recorded_imu, simulate_imu
 
 from .conftest import REPO
 
@@ -109,6 +109,37 @@ def test_an_ideal_imu_from_the_replayed_log_follows_it_for_60_s() -> None:
     replayed = log_trajectory(read_flight_log(FIXTURE), 120.0)
     drift = _ideal_imu_drift(replayed, (0.0, 30.0, 60.0))
     assert max(drift) < IDEAL_IMU_60S_M, drift
+
+
+RECORDED_IMU_60S_M = 1.0  # reached 0.61 m from every start at 60 Hz in the log (0.06 m at the truth's 120 Hz)
+
+
+def test_the_imu_written_into_a_tlog_comes_back_as_the_aircraft_imu(flown: Trajectory, tmp_path: Path) -> None:
+    """HIGHRES_IMU at 60 Hz (every second truth sample): read back on the log's clock, in body axes, to
+    float32 precision; resampled to 200 Hz and integrated from the flown state it follows the flight."""
+    path = tmp_path / "with-imu.tlog"
+    write_trajectory_tlog(flown, path, imu_rate_hz=60.0)
+    log = read_flight_log(path)
+    assert log.imu_type == "HIGHRES_IMU"
+    t, f, w = log_imu_samples(log)
+    k = np.rint(t * 120.0).astype(int)  # each sample is a truth sample
+    assert np.allclose(t, flown.t_s[k], atol=1e-6) and np.all(np.diff(k) == 2)
+    assert np.allclose(f, flown.f_body_mps2[k], rtol=1e-6, atol=1e-6)  # float32: 7 digits
+    assert np.allclose(w, flown.w_body_rps[k], rtol=1e-6, atol=1e-9)
+    imu = recorded_imu(t, f, w, log.span_s[1], "ideal", 200.0)
+    assert np.isnan(imu.accel_bias_mps2).all() and imu.rate_hz == 200.0
+    for t0 in (0.0, 30.0, 60.0):
+        flt = StreamingFilter(imu, flown.at(t0), FilterConfig())
+        flt.advance_to(t0 + 60.0)
+        est = flt.estimate().pose
+        p = flown.at(est.t_s)
+        drift = np.linalg.norm(ned_offset(est.lat_rad, est.lon_rad, est.alt_m, p.lat_rad, p.lon_rad, p.alt_m))
+        assert drift < RECORDED_IMU_60S_M, (t0, drift)
+
+
+def test_a_log_without_an_imu_says_so_when_its_imu_is_asked_for() -> None:
+    with pytest.raises(FlightLogError, match="no IMU samples.*imu.source = 'simulated'"):
+        log_imu_samples(read_flight_log(FIXTURE))
 
 
 # --- a DataFlash log, written here the way ArduPilot lays one out -----------------------------------
@@ -300,6 +331,20 @@ def test_a_replayed_scenario_runs_end_to_end(tmp_path: Path) -> None:
     assert "canny/ccorr" in (folder / "table.md").read_text() and (folder / "telemetry.tlog").is_file()
 
 
+def test_a_replay_with_the_log_imu_runs_and_a_log_without_one_exits_2(flown: Trajectory, tmp_path: Path) -> None:
+    text = REPLAY.format(size=4096, lat=-23.193) + '[imu]\nsource = "log"\n'
+    proc = _run(tmp_path, text)
+    assert proc.returncode == 2 and "no IMU samples" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "runs").exists()
+    with_imu = tmp_path / "with-imu.tlog"
+    write_trajectory_tlog(flown, with_imu, imu_rate_hz=60.0)
+    proc = _run(tmp_path, text.replace(str(FIXTURE), str(with_imu)))
+    assert proc.returncode == 0, proc.stderr
+    (folder,) = (tmp_path / "runs").iterdir()
+    label = "recorded in the log, resampled to 200 Hz; the filter assumes industrial"
+    assert label in (folder / "table.md").read_text()
+
+
 # --- the committed real flight ------------------------------------------------------------------------
 
 REAL_LOG = LOGS_DIR / "dronekit-log171.bin"
@@ -327,6 +372,29 @@ def test_the_real_log_replays_and_an_ideal_imu_follows_it() -> None:
     assert 8.0 < speed.max() < 14.0  # up to 12.2 m/s by the log's GPS
     drift = _ideal_imu_drift(replayed, (0.0, 30.0, 60.0, 90.0))
     assert max(drift) < REAL_IMU_60S_M, drift
+
+
+def test_the_real_log_imu_is_read_on_the_log_clock_in_body_axes() -> None:
+    """The log's own IMU (DataFlash IMU, 50 Hz): specific force of magnitude g at rest before take-off,
+    along body z (down: negative), and pitch and yaw rates that match the replayed attitude's best at
+    zero lag. Measured at rest: 9.58 m/s^2, 0.21 below normal gravity there: within the MPU-6000's
+    zero-g tolerance (+-80 mg on z, datasheet), an offset the autopilot's own filter estimates."""
+    log = read_flight_log(REAL_LOG)
+    assert log.imu_type == "IMU" and np.median(np.diff(log.t_imu_s)) == pytest.approx(0.02, abs=1e-3)
+    rest = log.t_imu_s < 20.0  # armed at 27 s
+    at_rest = log.imu_f_body_mps2[rest].mean(axis=0)
+    assert np.linalg.norm(at_rest) == pytest.approx(9.797, abs=0.080 * 9.80665)
+    assert at_rest[2] < -0.99 * np.linalg.norm(at_rest)
+    replayed = log_trajectory(log, 120.0, start_s=46.0, end_s=118.0)
+    t, _, w = log_imu_samples(log, start_s=46.0, end_s=118.0)
+
+    def correlation(axis: int, lag_s: float) -> float:
+        truth = np.interp(t + lag_s, replayed.t_s, replayed.w_body_rps[:, axis])
+        return float(np.corrcoef(w[:, axis], truth)[0, 1])
+
+    for axis in (1, 2):  # measured 0.987 and 0.985 at zero lag
+        assert correlation(axis, 0.0) > 0.95
+        assert correlation(axis, 0.0) > max(correlation(axis, -0.1), correlation(axis, 0.1))
 
 
 @pytest.mark.slow

@@ -72,6 +72,7 @@ def test_hash_covers_the_contents_of_the_files_a_scenario_names(tmp_path: Path) 
 
 
 BAD_CASES = {
+    "recorded imu without a log": (GOOD + '[imu]\nsource = "log"\n', ["imu.source = 'log'", "flight.source = 'log'"]),
     "unknown key": (GOOD + "[camera]\nfov = 50\n", ["camera.fov", "unknown key", "fov_deg"]),
     "wrong type": (GOOD.replace("seed = 4", 'seed = "four"'), ["seed", "valid integer"]),
     "out of range": (GOOD + "[camera]\nfov_deg = 170\n", ["camera.fov_deg", "less than or equal to 120"]),

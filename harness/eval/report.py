@@ -23,6 +23,7 @@ from harness.flight.trajectory import Trajectory
 from harness.geo.frames import EnuFrame
 from harness.mission import MissionResult
 from harness.navigation import NavRun, horizontal_errors_m
+from harness.scenario import Scenario
 from harness.sensors.camera import rotation_body_to_ned
 from harness.vision.integrity import (
     CHI2_2_95,
@@ -188,6 +189,13 @@ def fix_outcome_table(errors: list[RunErrors]) -> Table:
 _STAGES = ("frame", "matcher", "corroboration", "filter")
 
 
+def _imu_label(scenario: Scenario) -> str:
+    imu = scenario.imu
+    if imu.source == "log":
+        return f"recorded in the log, resampled to {imu.rate_hz:g} Hz; the filter assumes {imu.grade}"
+    return f"{imu.grade}, {imu.rate_hz:g} Hz"
+
+
 def outage_verdicts(errors: list[RunErrors]) -> list[str]:
     """One sentence per vision run that ends a GNSS-denied span further off than INS + GNSS without vision."""
     reference = next((e for e in errors if e.run.name == "INS + GNSS"), None)
@@ -267,7 +275,7 @@ def summary_table(result: MissionResult) -> Table:
         ("camera frames rendered", str(len(frames))),
         ("camera frames valid", str(sum(f.valid for f in frames))),
         ("GNSS epochs valid", f"{valid_gnss} of {len(result.sensors.gnss)}"),
-        ("IMU", f"{result.scenario.imu.grade}, {result.scenario.imu.rate_hz:g} Hz"),
+        ("IMU", _imu_label(result.scenario)),
     ]
     for reason, count in sorted(Counter(f.reason for f in frames if not f.valid).items()):
         rows.append((f"frames invalid: {reason}", str(count)))

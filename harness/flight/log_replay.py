@@ -31,8 +31,8 @@ outside the log.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +46,7 @@ from harness.flight.trajectory import Trajectory
 from harness.fusion.strapdown import OMEGA_IE, normal_gravity, radii
 from harness.geo.frames import EnuFrame
 
-__all__ = ["FlightLog", "FlightLogError", "LOG_FORMATS", "read_flight_log", "log_trajectory"]
+__all__ = ["FlightLog", "FlightLogError", "LOG_FORMATS", "read_flight_log", "log_imu_samples", "log_trajectory"]
 
 FloatArray = NDArray[np.float64]
 
@@ -75,6 +75,10 @@ class FlightLog:
     t_att_s: FloatArray
     rpy_rad: FloatArray
     raw_fixes: bool = False  # the positions are raw GNSS fixes (old DataFlash logs), not a filter's output
+    t_imu_s: FloatArray = field(default_factory=lambda: np.zeros(0))  # the log's own IMU, when it has one:
+    imu_f_body_mps2: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # specific force, body axes
+    imu_w_body_rps: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))  # body rate
+    imu_type: str = ""  # the message type the IMU samples came from
 
     @property
     def span_s(self) -> tuple[float, float]:
@@ -135,6 +139,8 @@ class _Samples:
     att_type: str
     types: dict[str, int]
     system: str = ""
+    imu: list[tuple[float, ...]] = field(default_factory=list)  # (time s, fx, fy, fz m/s^2, wx, wy, wz rad/s)
+    imu_type: str = ""
 
     def check(self, path: Path) -> None:
         """FlightLogError when positions or attitudes are missing, listing what the log holds."""
@@ -150,12 +156,16 @@ def _tlog_samples(path: Path, sysid: int | None) -> _Samples:
 
     log = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     out = _Samples([], [], "GLOBAL_POSITION_INT", "ATTITUDE", {})
+    imu: dict[tuple[str, int], list[tuple[float, ...]]] = {}
     chosen = sysid
     try:
         while (m := log.recv_match(blocking=False)) is not None:
             kind = m.get_type()
             out.types[kind] = out.types.get(kind, 0) + 1
-            if kind not in (out.pos_type, out.att_type):
+            if kind not in (out.pos_type, out.att_type, *_TLOG_IMU):
+                continue
+            if kind in _TLOG_IMU:  # kept per system: it may come before the system's first position
+                imu.setdefault((kind, m.get_srcSystem()), []).append(_TLOG_IMU[kind](m))
                 continue
             if chosen is None and kind == out.pos_type:
                 chosen = m.get_srcSystem()
@@ -169,7 +179,24 @@ def _tlog_samples(path: Path, sysid: int | None) -> _Samples:
     finally:
         log.close()
     out.system = f" from system {chosen}" if chosen is not None else ""
+    if chosen is not None:
+        out.imu_type = next((kind for kind in _TLOG_IMU if (kind, chosen) in imu), "")
+        out.imu = imu[out.imu_type, chosen] if out.imu_type else []
     return out
+
+
+# A tlog's IMU messages, preferred first, as (time since boot s, specific force m/s^2, rate rad/s), body axes
+_TLOG_IMU: dict[str, Callable[[Any], tuple[float, ...]]] = {
+    "HIGHRES_IMU": lambda m: (m.time_usec * 1e-6, m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro),
+    "SCALED_IMU": lambda m: (
+        m.time_boot_ms * 1e-3,
+        *(np.array([m.xacc, m.yacc, m.zacc]) * _MILLI_G),
+        m.xgyro * 1e-3,
+        m.ygyro * 1e-3,
+        m.zgyro * 1e-3,
+    ),  # fmt: skip
+}
+_MILLI_G = 9.80665e-3  # m/s^2 per mg
 
 
 def _dataflash_time_s(m: Any) -> float:
@@ -185,6 +212,7 @@ def _dataflash_samples(path: Path) -> _Samples:
     pos: list[tuple[float, ...]] = []
     gps: list[tuple[float, ...]] = []
     att: list[tuple[float, ...]] = []
+    imu: list[tuple[float, ...]] = []
     types: dict[str, int] = {}
     home_alt: float | None = None
     try:
@@ -201,11 +229,13 @@ def _dataflash_samples(path: Path) -> _Samples:
                 gps.append((t, m.Lat, m.Lng, m.RelAlt))
             elif kind == "ATT":
                 att.append((_dataflash_time_s(m), *np.radians([m.Roll, m.Pitch, m.Yaw])))
+            elif kind == "IMU" and getattr(m, "I", 0) == 0:  # the first IMU (newer logs: instance I)
+                imu.append((_dataflash_time_s(m), m.AccX, m.AccY, m.AccZ, m.GyrX, m.GyrY, m.GyrZ))
     finally:
         log.close()
     if pos or not gps:
-        return _Samples(pos, att, "POS", "ATT", types)
-    return _Samples(gps, att, "GPS", "ATT", types)
+        return _Samples(pos, att, "POS", "ATT", types, imu=imu, imu_type="IMU" if imu else "")
+    return _Samples(gps, att, "GPS", "ATT", types, imu=imu, imu_type="IMU" if imu else "")
 
 
 def _checked_times(path: Path, name: str, t: FloatArray, max_gap_s: float) -> None:
@@ -251,8 +281,12 @@ def read_flight_log(path: Path, *, sysid: int | None = None) -> FlightLog:
     pos, att = np.array(samples.pos, dtype=float), np.array(samples.att, dtype=float)
     for name, rows in ((samples.pos_type, pos), (samples.att_type, att)):
         _checked_times(path, name, rows[:, 0], math.inf)
+    imu = np.array(samples.imu, dtype=float).reshape(-1, 7)
+    if imu.size:
+        _checked_times(path, samples.imu_type, imu[:, 0], math.inf)
     pos = pos[np.r_[True, np.diff(pos[:, 0]) > 0.0]]
     att = att[np.r_[True, np.diff(att[:, 0]) > 0.0]]
+    imu = imu[np.r_[True, np.diff(imu[:, 0]) > 0.0]] if imu.size else imu
     t0 = pos[0, 0]
     return FlightLog(
         path,
@@ -263,6 +297,10 @@ def read_flight_log(path: Path, *, sysid: int | None = None) -> FlightLog:
         att[:, 0] - t0,
         att[:, 1:4],
         raw_fixes=samples.pos_type == "GPS",
+        t_imu_s=imu[:, 0] - t0,
+        imu_f_body_mps2=imu[:, 1:4],
+        imu_w_body_rps=imu[:, 4:7],
+        imu_type=samples.imu_type,
     )
 
 
@@ -282,6 +320,31 @@ def _window(log: FlightLog, start_s: float, end_s: float | None, max_gap_s: floa
         lo, hi = max(int(around[0]) - 1, 0) if around.size else 0, (int(around[-1]) + 2) if around.size else len(t)
         _checked_times(log.path, name, t[lo:hi], max_gap_s)
     return start_s, end
+
+
+def log_imu_samples(
+    log: FlightLog, *, start_s: float = 0.0, end_s: float | None = None, max_gap_s: float = 1.0
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The log's own IMU over the replayed window [start_s, end_s] (log time, s): sample times on the
+    trajectory's clock (0 s at ``start_s``; one sample beyond each end when the log has it), specific
+    force (m/s^2) and body rate (rad/s), body axes (M, 3). FlightLogError when the log has no IMU, or
+    it does not cover the window, or has gaps longer than ``max_gap_s``."""
+    start, end = _window(log, start_s, end_s, max_gap_s)
+    t = log.t_imu_s
+    if not t.size:
+        raise FlightLogError(
+            f"{log.path}: imu.source = 'log', but the log has no IMU samples (read: IMU from a DataFlash log; "
+            "HIGHRES_IMU or SCALED_IMU from a tlog); use imu.source = 'simulated'"
+        )
+    if t[0] > start or t[-1] < end:
+        raise FlightLogError(
+            f"{log.path}: the log's IMU ({log.imu_type}) covers {t[0]:.2f}..{t[-1]:.2f} s, not the whole window "
+            f"{start:g}..{end:g} s; choose a window inside it (flight.start_s, flight.end_s)"
+        )
+    lo = max(int(np.searchsorted(t, start, side="right")) - 1, 0)
+    hi = min(int(np.searchsorted(t, end, side="left")) + 1, t.size)
+    _checked_times(log.path, log.imu_type, t[lo:hi], max_gap_s)
+    return t[lo:hi] - start, log.imu_f_body_mps2[lo:hi], log.imu_w_body_rps[lo:hi]
 
 
 def _local_ned_rows(lat: FloatArray, lon: FloatArray) -> FloatArray:

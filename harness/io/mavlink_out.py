@@ -472,26 +472,55 @@ def _write_records(messages: list[TelemetryMessage], path: Path, epoch_us: int) 
 
 
 def write_trajectory_tlog(
-    trajectory: Trajectory, path: Path, *, rate_hz: float = DEFAULT_RATE_HZ, epoch: datetime = TLOG_EPOCH
+    trajectory: Trajectory,
+    path: Path,
+    *,
+    rate_hz: float = DEFAULT_RATE_HZ,
+    epoch: datetime = TLOG_EPOCH,
+    imu_rate_hz: float | None = None,
 ) -> int:
     """Write a trajectory alone as a tlog (system ``TRUTH_SYSID``: HEARTBEAT, GLOBAL_POSITION_INT,
     ATTITUDE, LOCAL_POSITION_NED about its first point, as :func:`write_tlog` writes the truth), e.g.
-    to replay a JSBSim flight with ``flight.source = "log"``. Returns the number of messages."""
+    to replay a JSBSim flight with ``flight.source = "log"``; with ``imu_rate_hz`` also its ideal IMU
+    (the trajectory's specific force and body rate) as HIGHRES_IMU at that rate, for
+    ``imu.source = "log"``. Returns the number of messages."""
     t = trajectory.t_s
     keep = _ticks(t, rate_hz)
     enu = EnuFrame(float(trajectory.lat_rad[0]), float(trajectory.lon_rad[0]))
-    messages = _heartbeats(TRUTH_SYSID, float(t[0]), float(t[-1])) + _track(
-        TRUTH_SYSID,
-        t[keep],
-        trajectory.lat_rad[keep],
-        trajectory.lon_rad[keep],
-        trajectory.alt_m[keep],
-        trajectory.v_ned_mps[keep],
-        trajectory.rpy_rad[keep],
-        trajectory.w_body_rps[keep],
-        enu,
+    imu = [] if imu_rate_hz is None else _highres_imu(TRUTH_SYSID, trajectory, _ticks(t, imu_rate_hz))
+    messages = (
+        imu
+        + _heartbeats(TRUTH_SYSID, float(t[0]), float(t[-1]))
+        + _track(
+            TRUTH_SYSID,
+            t[keep],
+            trajectory.lat_rad[keep],
+            trajectory.lon_rad[keep],
+            trajectory.alt_m[keep],
+            trajectory.v_ned_mps[keep],
+            trajectory.rpy_rad[keep],
+            trajectory.w_body_rps[keep],
+            enu,
+        )
     )
     return _write_records(sorted(messages, key=lambda m: m.t_s), Path(path), _epoch_us(epoch))
+
+
+def _highres_imu(sysid: int, trajectory: Trajectory, keep: np.ndarray) -> list[TelemetryMessage]:
+    """HIGHRES_IMU (specific force m/s^2, body rate rad/s, body axes; time since boot) at samples ``keep``."""
+    out = []
+    for k in keep:
+        t = float(trajectory.t_s[k])
+        fx, fy, fz = (float(v) for v in trajectory.f_body_mps2[k])
+        wx, wy, wz = (float(v) for v in trajectory.w_body_rps[k])
+        message = mavlink.MAVLink_highres_imu_message(
+            round(t * 1e6), fx, fy, fz, wx, wy, wz, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, _HIGHRES_ACCEL_GYRO
+        )
+        out.append(TelemetryMessage(t, sysid, message))
+    return out
+
+
+_HIGHRES_ACCEL_GYRO = 0b111111  # HIGHRES_IMU.fields_updated: x/y/z acceleration and rotation
 
 
 def _is_loopback(host: str) -> bool:

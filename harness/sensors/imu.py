@@ -43,7 +43,7 @@ from scipy.signal import lfilter
 from harness.flight.trajectory import Trajectory
 from harness.rng import generator
 
-__all__ = ["ImuGrade", "ImuData", "GRADES", "get_grade", "simulate_imu", "gauss_markov"]
+__all__ = ["ImuGrade", "ImuData", "GRADES", "get_grade", "recorded_imu", "simulate_imu", "gauss_markov"]
 
 FloatArray = NDArray[np.float64]
 
@@ -161,7 +161,8 @@ class ImuData:
     ``f_body_mps2`` / ``w_body_rps``: measured specific force and inertial body rate, (M, 3);
     ``accel_bias_mps2`` / ``gyro_bias_rps``: the true additive bias (turn-on + Gauss-Markov +
     random walk) at each sample, (M, 3); ``*_turn_on``: its constant part, (3,);
-    ``*_matrix``: the scale-factor/misalignment matrix M, (3, 3).
+    ``*_matrix``: the scale-factor/misalignment matrix M, (3, 3). The true error states of a
+    recorded IMU (:func:`recorded_imu`) are unknown: NaN.
     """
 
     t_s: FloatArray
@@ -218,15 +219,48 @@ def _interp_columns(t: FloatArray, tp: FloatArray, values: FloatArray) -> FloatA
     return np.column_stack([np.interp(t, tp, values[:, i]) for i in range(values.shape[1])])
 
 
+def _sample_times(duration_s: float, rate_hz: float, t0_s: float = 0.0) -> FloatArray:
+    """``t0 + k / rate_hz`` for k = 0, 1, ... while inside ``duration_s`` (s)."""
+    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+        raise ValueError(f"rate_hz must be a positive number of Hz, got {rate_hz!r}")
+    n = int(math.floor(duration_s * rate_hz + 1e-9)) + 1
+    return np.asarray(t0_s + np.arange(n) * (1.0 / rate_hz), dtype=np.float64)
+
+
+def recorded_imu(
+    t_s: FloatArray, f_body_mps2: FloatArray, w_body_rps: FloatArray, duration_s: float, grade: str | ImuGrade,
+    rate_hz: float,
+) -> ImuData:  # fmt: skip
+    """A recorded IMU's samples (times ``t_s`` in s on the trajectory's clock, specific force and
+    inertial body rate (M, 3), body axes x fwd, y right, z down) as :class:`ImuData` at ``rate_hz``
+    over ``[0, duration_s]``: each column linearly interpolated to the sample instants, as
+    :func:`simulate_imu` samples the truth (at the recording's own rate nothing is interpolated
+    but the clock jitter). ``grade`` is what the filter assumes of it; its true errors are unknown
+    (NaN). The samples must cover the whole span."""
+    t = _sample_times(duration_s, rate_hz)
+    if t_s.size < 2 or t_s[0] > t[0] or t_s[-1] < t[-1]:
+        raise ValueError(f"the IMU samples cover {t_s[0]:.3f}..{t_s[-1]:.3f} s, not 0..{duration_s:.3f} s")
+    unknown = np.full((t.size, 3), np.nan)
+    return ImuData(
+        t_s=t,
+        f_body_mps2=_interp_columns(t, t_s, f_body_mps2),
+        w_body_rps=_interp_columns(t, t_s, w_body_rps),
+        accel_bias_mps2=unknown,
+        gyro_bias_rps=unknown.copy(),
+        accel_turn_on_mps2=np.full(3, np.nan),
+        gyro_turn_on_rps=np.full(3, np.nan),
+        accel_matrix=np.full((3, 3), np.nan),
+        gyro_matrix=np.full((3, 3), np.nan),
+        grade=get_grade(grade),
+        rate_hz=float(rate_hz),
+    )
+
+
 def simulate_imu(trajectory: Trajectory, grade: str | ImuGrade, rate_hz: float = 200.0, *, seed: int) -> ImuData:
     """Measured IMU samples at ``rate_hz`` over the trajectory, for profile ``grade`` (see module doc)."""
     g = get_grade(grade)
-    if not (math.isfinite(rate_hz) and rate_hz > 0.0):
-        raise ValueError(f"rate_hz must be a positive number of Hz, got {rate_hz!r}")
-    dt = 1.0 / rate_hz
-    t0 = float(trajectory.t_s[0])
-    n = int(math.floor(trajectory.duration_s * rate_hz + 1e-9)) + 1
-    t = np.asarray(t0 + np.arange(n) * dt, dtype=np.float64)
+    t = _sample_times(trajectory.duration_s, rate_hz, float(trajectory.t_s[0]))
+    n, dt = t.size, 1.0 / rate_hz
     f_true = _interp_columns(t, trajectory.t_s, trajectory.f_body_mps2)
     w_true = _interp_columns(t, trajectory.t_s, trajectory.w_body_rps)
 
