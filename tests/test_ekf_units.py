@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from harness.flight.trajectory import TrajectoryPoint
+from harness.fusion.ekf import FilterConfig, StreamingFilter
 from harness.fusion.measurement import BARO_BIAS_KEY, ErrorTerm, Measurement, baro_measurements
 from harness.fusion.strapdown import (
     OMEGA_IE,
@@ -243,3 +245,133 @@ def test_baro_measurements_carry_the_noise_and_the_shared_bias_state() -> None:
         assert (
             (term.key, term.tau_s, term.gain.tolist()) == (BARO_BIAS_KEY, 300.0, [2.0]) == ("baro.bias", 300.0, [2.0])
         )
+
+
+# --------------------------------------------------------------------------- the filter
+
+H0 = 400.0
+V_REST = np.zeros(3)
+RPY0 = np.array([0.1, -0.05, 2.0])
+
+
+def rest_filter(seconds: float = 2.0, config: FilterConfig | None = None, output_rate_hz: float = 10.0):
+    """A filter at rest (steady readings, so the nominal state stays the truth) from t = 0."""
+    f_b, w_b, _ = steady_readings(V_REST, RPY0, H0)
+    imu = imu_record(f_b, w_b, n=int(seconds * RATE_HZ) + 1)
+    init = TrajectoryPoint(0.0, LAT0, LON0, H0, V_REST.copy(), RPY0.copy(), f_b, w_b)
+    return StreamingFilter(imu, init, config, output_rate_hz)
+
+
+def truth_gnss(t: float, d_ned: tuple[float, float, float] = (0.0, 0.0, 0.0), sigma: float = 1.5, arrival=None):
+    lat, lon, h = offset_geodetic(LAT0, LON0, H0, np.array(d_ned))
+    cov = np.diag([sigma**2, sigma**2, (2 * sigma) ** 2])
+    return Measurement(t, t if arrival is None else arrival, "gnss", np.array([lat, lon, h]), cov)
+
+
+def truth_vision(t: float, d_ne: tuple[float, float], sigma: float = 5.0, arrival=None) -> Measurement:
+    lat, lon, _ = offset_geodetic(LAT0, LON0, H0, np.array([d_ne[0], d_ne[1], 0.0]))
+    return Measurement(t, t if arrival is None else arrival, "vision", np.array([lat, lon]), np.eye(2) * sigma**2)
+
+
+def position_error(flt: StreamingFilter) -> np.ndarray:
+    x = flt._x
+    return ned_offset(LAT0, LON0, H0, x[0], x[1], x[2])
+
+
+def test_filter_config_rules_and_derived_noise() -> None:
+    with pytest.raises(ValueError, match="spoof_kinds may hold gnss, gnss_vel; got baro, vision"):
+        FilterConfig(spoof_kinds=("vision", "baro"))
+    with pytest.raises(ValueError, match="latency_mode must be 'replay' or 'naive', got 'late'"):
+        FilterConfig(latency_mode="late")  # type: ignore[arg-type]
+    for bad in ({"vision_reacquire_count": 0}, {"gate_reset_count": 0}):
+        with pytest.raises(ValueError, match="must be >= 1"):
+            FilterConfig(**bad)  # type: ignore[arg-type]
+    FilterConfig(vision_reacquire_count=1, gate_reset_count=1, spoof_kinds=("gnss", "gnss_vel"))
+    g = get_grade("industrial")
+    c = FilterConfig()
+    ba, bg = math.hypot(g.accel_turn_on_sigma, g.accel_bias_sigma), math.hypot(g.gyro_turn_on_sigma, g.gyro_bias_sigma)
+    expected = [2.0, 2.0, 3.0, 0.2, 0.2, 0.2, math.radians(0.3), math.radians(0.3), math.radians(1.0)]
+    np.testing.assert_array_equal(c.initial_sigmas(), expected + [ba] * 3 + [bg] * 3)
+    given = FilterConfig(init_accel_bias_sigma_mps2=0.3, init_gyro_bias_sigma_rps=0.004).initial_sigmas()
+    np.testing.assert_array_equal(given[9:], [0.3] * 3 + [0.004] * 3)
+    assert c.gyro_matrix_sigma() == math.sqrt(g.gyro_scale_factor**2 + 2.0 * g.gyro_misalignment_rad**2)
+    assert FilterConfig(gyro_rate_error=0.01).gyro_matrix_sigma() == 0.01
+    q = c.process_noise_density()
+    q_ba = 2.0 * g.accel_bias_sigma**2 / g.accel_bias_tau_s + g.accel_bias_random_walk**2
+    q_bg = 2.0 * g.gyro_bias_sigma**2 / g.gyro_bias_tau_s + g.gyro_bias_random_walk**2
+    np.testing.assert_array_equal(
+        q, [0.0] * 3 + [g.accel_noise_density**2] * 3 + [g.gyro_noise_density**2] * 3 + [q_ba] * 3 + [q_bg] * 3
+    )
+
+
+def test_start_covariance_propagation_and_outputs() -> None:
+    """P0 = diag(sigma^2); one epoch later P = Phi P0 Phi^T + Q T + sigma_g^2 |dtheta| on the attitude
+    (module doc); outputs every 1 / output_rate_hz of state time."""
+    config = FilterConfig()
+    flt = rest_filter(1.0, config, output_rate_hz=10.0)
+    np.testing.assert_array_equal(flt._p, np.diag(config.initial_sigmas() ** 2))
+    assert flt.time_s == 0.0 and flt.end_s == pytest.approx(1.0, abs=1e-12)
+    est = flt.estimate()
+    assert est.horizontal_sigma_m == 2.0 and est.cov.shape == (15, 15)
+    assert (est.pose.lat_rad, est.pose.lon_rad, est.pose.alt_m) == (LAT0, LON0, H0)
+    p0 = flt._p.copy()
+    x0 = flt._x.copy()
+    terms = propagate(x0[:X_SIZE], flt._inc.dcm[0], flt._inc.dv[0], flt._inc.dtheta[0], flt._period)
+    phi = flt._transition(terms)
+    flt.advance_to(0.02)
+    assert flt.time_s == pytest.approx(0.02, abs=1e-12)
+    expected = phi @ p0 @ phi.T + np.diag(config.process_noise_density() * 0.02)
+    rate = config.gyro_matrix_sigma() ** 2 * float(np.linalg.norm(flt._inc.dtheta[0]))
+    expected[6:9, 6:9] += np.eye(3) * rate
+    np.testing.assert_allclose(flt._p, expected, rtol=1e-12, atol=1e-30)
+    flt.advance_to(5.0)  # clamped to the record
+    sol = flt.solution()
+    np.testing.assert_allclose(sol.t_s, np.arange(11) * 0.1, atol=1e-9)
+    assert len(sol) == 11 and sol.cov.shape == (11, 15, 15) and sol.pos_cov.shape == (11, 3, 3)
+    np.testing.assert_allclose(sol.lat_rad, LAT0, atol=1e-14)
+    np.testing.assert_allclose(sol.alt_m, H0, atol=1e-6)
+    np.testing.assert_allclose(sol.rpy_rad, np.tile(RPY0, (11, 1)), atol=1e-9)
+    np.testing.assert_allclose(sol.v_ned_mps, 0.0, atol=1e-8)
+    assert sol.updates == () and math.isnan(sol.spoof_detected_s)
+    assert np.all(np.diff(sol.cov[:, 0, 0]) > 0.0)  # INS only: the uncertainty grows
+
+
+def test_init_must_be_an_imu_epoch() -> None:
+    f_b, w_b, _ = steady_readings(V_REST, RPY0, H0)
+    imu = imu_record(f_b, w_b, n=41)
+    for t in (0.01, -0.02, 0.2):
+        init = TrajectoryPoint(t, LAT0, LON0, H0, V_REST, RPY0, f_b, w_b)
+        with pytest.raises(ValueError, match="is not an epoch of the IMU record"):
+            StreamingFilter(imu, init)
+    assert StreamingFilter(imu, TrajectoryPoint(0.04, LAT0, LON0, H0, V_REST, RPY0, f_b, w_b)).time_s == 0.04
+
+
+def kalman(p_prior: np.ndarray, h: np.ndarray, r: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """The textbook update: correction K y, covariance (I - K H) P, NIS y^T S^-1 y."""
+    s = h @ p_prior @ h.T + r
+    k = p_prior @ h.T @ np.linalg.inv(s)
+    return k @ y, (np.eye(len(p_prior)) - k @ h) @ p_prior, float(y @ np.linalg.solve(s, y))
+
+
+def test_gnss_update_is_the_kalman_update_and_logs_its_nis() -> None:
+    """A fix 1, -2, 0.5 m (NED) from the state, at an epoch: the optimal gain's update (Joseph form equals
+    it for that gain), NIS y^T S^-1 y and the log entry. The comparison is of two double-precision
+    evaluations of the same linear algebra on P ~ 1..1e-10: rtol 1e-9."""
+    prior = rest_filter()
+    prior.advance_to(0.2)
+    flt = rest_filter()
+    m = truth_gnss(0.2, (1.0, -2.0, 0.5))
+    flt.add(m)
+    flt.advance_to(0.2)
+    h = np.zeros((3, 15))
+    h[:, 0:3] = np.eye(3)
+    y = ned_offset(LAT0, LON0, H0, *m.value)  # (1, -2, 0.5) to the d^2 / R of the conversion (1e-6 m)
+    dx, p_post, nis = kalman(prior._p, h, m.cov, y)
+    (rec,) = flt.solution().updates
+    assert (rec.kind, rec.accepted, rec.reason, rec.dof, rec.t_apply_s) == ("gnss", True, "accepted", 3, 0.2)
+    assert (rec.t_capture_s, rec.t_arrival_s) == (0.2, 0.2)
+    assert rec.nis == pytest.approx(nis, rel=1e-9)
+    # read back through ned_offset (first order): |d| |d_N| tan(lat) / R ~ 1e-7 m
+    np.testing.assert_allclose(position_error(flt), dx[0:3], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(flt._x[3:6] - prior._x[3:6], dx[3:6], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
