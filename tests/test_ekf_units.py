@@ -8,13 +8,14 @@ published numbers and closed forms written out here. Tolerances are stated with 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from harness.flight.trajectory import TrajectoryPoint
-from harness.fusion.ekf import FilterConfig, StreamingFilter
+from harness.flight.trajectory import Trajectory, TrajectoryPoint
+from harness.fusion.ekf import FilterConfig, StreamingFilter, _inv, navigation_error, nees, perturbed_init
 from harness.fusion.measurement import BARO_BIAS_KEY, ErrorTerm, Measurement, baro_measurements
 from harness.fusion.strapdown import (
     OMEGA_IE,
@@ -33,6 +34,7 @@ from harness.fusion.strapdown import (
     skew,
 )
 from harness.sensors.baro import BaroData
+from harness.sensors.camera import rotation_body_to_ned
 from harness.sensors.imu import ImuData, get_grade
 
 LAT0 = math.radians(-23.2)
@@ -375,3 +377,199 @@ def test_gnss_update_is_the_kalman_update_and_logs_its_nis() -> None:
     np.testing.assert_allclose(position_error(flt), dx[0:3], rtol=0, atol=1e-6)
     np.testing.assert_allclose(flt._x[3:6] - prior._x[3:6], dx[3:6], rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
+
+
+def test_gate_rejects_outliers_and_resets_after_the_configured_count() -> None:
+    """A 40-sigma GNSS fix fails the 99 % gate (11.345 for 3 dof) and is not applied; the
+    gate_reset_count-th consecutive one is applied with the squared innovation added to the
+    observed variances; an accepted fix in between restarts the count."""
+    flt = rest_filter(config=FilterConfig(gate_reset_count=3))
+    far = (60.0, 0.0, 0.0)
+    times = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6]
+    offsets = [far, far, (0.5, 0.0, 0.0), far, far, far]
+    for t, d in zip(times, offsets, strict=True):
+        flt.add(truth_gnss(t, d))
+    reasons = []
+    for t in times:
+        flt.advance_to(t)
+        reasons.append(flt.solution().updates[-1].reason)
+    assert reasons == ["gated", "gated", "accepted", "gated", "gated", "reset"]
+    recs = flt.solution().updates
+    assert [r.accepted for r in recs] == [False, False, True, False, False, True]
+    assert all(r.nis > 11.345 for r, d in zip(recs, offsets, strict=True) if d == far)
+    assert recs[2].nis < 11.345
+    # the reset took the fix: the estimate moved most of the 60 m
+    assert position_error(flt)[0] > 50.0
+
+
+def test_a_gated_fix_changes_nothing() -> None:
+    flt = rest_filter()
+    ref = rest_filter()
+    flt.add(truth_gnss(0.1, (0.0, 80.0, 0.0)))
+    flt.advance_to(0.3)
+    ref.advance_to(0.3)
+    assert flt.solution().updates[0].reason == "gated"
+    np.testing.assert_array_equal(flt._x, ref._x)
+    np.testing.assert_array_equal(flt._p, ref._p)
+
+
+def test_velocity_and_baro_updates_observe_their_states() -> None:
+    """gnss_vel observes v (H = I), baro the height (H = -1 on the down position): each moves its states
+    by the textbook gain (rtol 1e-9, as for the position fix)."""
+    prior = rest_filter()
+    prior.advance_to(0.2)
+    flt = rest_filter()
+    vel = Measurement(0.2, 0.2, "gnss_vel", np.array([0.3, -0.2, 0.1]), np.eye(3) * 0.01)
+    flt.add(vel)
+    flt.advance_to(0.2)
+    h = np.zeros((3, 15))
+    h[:, 3:6] = np.eye(3)
+    dx, p_post, nis = kalman(prior._p, h, vel.cov, vel.value - prior._x[3:6])
+    np.testing.assert_allclose(flt._x[3:6] - prior._x[3:6], dx[3:6], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
+    assert flt.solution().updates[0].nis == pytest.approx(nis, rel=1e-9)
+
+    flt = rest_filter()
+    baro = Measurement(0.2, 0.2, "baro", np.array([H0 + 2.0]), np.eye(1) * 0.25)
+    flt.add(baro)
+    flt.advance_to(0.2)
+    h = np.zeros((1, 15))
+    h[0, 2] = -1.0  # the down error; the height is up
+    dx, p_post, nis = kalman(prior._p, h, baro.cov, np.array([H0 + 2.0 - prior._x[2]]))
+    assert flt._x[2] - prior._x[2] == pytest.approx(-dx[2], rel=1e-9)
+    assert flt._x[2] > prior._x[2] + 1.0  # the estimate moved up toward the reading
+    np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
+    assert flt.solution().updates[0].nis == pytest.approx(nis, rel=1e-9)
+
+
+def test_measurements_off_the_epoch_grid_are_predicted_with_the_velocity() -> None:
+    """A fix captured dt after the epoch it is applied at is predicted as p + v dt, so a moving filter
+    with a fix of the true position at capture sees no innovation from the motion."""
+    v = np.array([20.0, -10.0, 1.0])
+    f_b, w_b, c_nb = steady_readings(v, RPY0, H0)
+    imu = imu_record(f_b, w_b, n=201)
+    init = TrajectoryPoint(0.0, LAT0, LON0, H0, v, RPY0, f_b, w_b)
+    flt = StreamingFilter(imu, init)
+    for t_cap in (0.205, 0.391):  # applied at 0.2 (dt +0.005) and 0.4 (dt -0.009)
+        lat, lon, h = offset_geodetic(LAT0, LON0, H0, v * t_cap)
+        flt.add(Measurement(t_cap, 0.45, "gnss", np.array([lat, lon, h]), np.eye(3)))
+        lat, lon, _ = offset_geodetic(LAT0, LON0, H0, v * t_cap)
+        flt.add(Measurement(t_cap, 0.45, "vision", np.array([lat, lon]), np.eye(2)))
+        flt.add(Measurement(t_cap, 0.45, "baro", np.array([h]), np.eye(1)))
+    flt.advance_to(0.46)
+    recs = flt.solution().updates
+    assert [r.t_apply_s for r in recs] == pytest.approx([0.2] * 3 + [0.4] * 3, abs=1e-12)
+    # the positions differ from the epoch's by v dt = up to 0.2 m; predicted, the NIS is the conversions' round-off
+    assert max(r.nis for r in recs) < 1e-6
+
+
+def test_vision_fixes_reacquire_only_through_a_consistent_chain() -> None:
+    """Rejected vision fixes chain while consecutive innovations agree (chi2_2 99 % = 9.210 on
+    (y_i - y_j)^T (S_i + S_j)^-1 (y_i - y_j)); the vision_reacquire_count-th link is applied."""
+    flt = rest_filter(config=FilterConfig(vision_reacquire_count=3))
+    offsets = [(60.0, 0.0), (61.0, 1.0), (-60.0, 0.0), (-59.0, 0.5), (-60.5, -0.5), (-60.0, 0.0)]
+    for i, d in enumerate(offsets):
+        flt.add(truth_vision(0.1 * (i + 1), d))
+    flt.advance_to(0.65)
+    recs = flt.solution().updates
+    # 60 m with S ~ 2^2 + 5^2: NIS ~ 120 > 9.21; the third fix does not agree with the second (120 m apart)
+    assert [r.reason for r in recs] == ["gated", "gated", "gated", "gated", "reacquired", "accepted"]
+    assert [r.accepted for r in recs] == [False, False, False, False, True, True]
+    assert all(r.dof == 2 for r in recs)
+    assert position_error(flt)[0] < -50.0  # taken: the estimate moved to the consistent fixes
+    assert flt._book.vision_chain == ()
+
+
+def test_a_late_fix_is_replayed_at_its_capture_epoch_naive_mode_applies_it_on_arrival() -> None:
+    """Replay: a fix arriving 0.3 s late leaves the same state as the same fix arriving on time.
+    Naive: it is applied at its arrival epoch as if current."""
+    fix = truth_gnss(0.2, (3.0, -1.0, 0.0))
+    late = truth_gnss(0.2, (3.0, -1.0, 0.0), arrival=0.5)
+    on_time, replayed, naive = rest_filter(), rest_filter(), rest_filter(config=FilterConfig(latency_mode="naive"))
+    on_time.add(fix)
+    replayed.add(late)
+    naive.add(late)
+    for flt in (on_time, replayed, naive):
+        flt.advance_to(0.6)
+    np.testing.assert_allclose(replayed._x, on_time._x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(replayed._p, on_time._p, rtol=1e-12, atol=1e-20)
+    assert replayed.solution().updates[0].t_apply_s == pytest.approx(0.2, abs=1e-12)
+    assert naive.solution().updates[0].t_apply_s == pytest.approx(0.5, abs=1e-12)
+    assert not np.allclose(naive._p, on_time._p, rtol=1e-6)
+    # the outputs are real time: before the late fix arrived, the replayed run had not seen it
+    sol, ref = replayed.solution(), rest_filter()
+    ref.advance_to(0.6)
+    before = sol.t_s < 0.5 - 1e-9
+    np.testing.assert_array_equal(sol.cov[before], ref.solution().cov[before])
+    assert not np.allclose(sol.cov[~before], ref.solution().cov[~before])
+
+
+def test_a_fix_older_than_the_replay_window_is_stale() -> None:
+    flt = rest_filter(config=FilterConfig(replay_window_s=0.2))
+    flt.add(truth_gnss(0.1, arrival=0.5))
+    flt.add(truth_gnss(0.35, arrival=0.5))
+    flt.advance_to(0.6)
+    stale, ok = flt.solution().updates
+    assert (stale.reason, stale.accepted, stale.kind, stale.dof) == ("stale", False, "gnss", 3)
+    assert math.isnan(stale.nis) and math.isnan(stale.t_apply_s)
+    assert ok.reason == "accepted" and ok.t_apply_s == pytest.approx(0.36, abs=1e-12)
+
+
+def test_estimate_between_epochs_extrapolates_the_position() -> None:
+    v = np.array([20.0, -10.0, 1.0])
+    f_b, w_b, _ = steady_readings(v, RPY0, H0)
+    imu = imu_record(f_b, w_b, n=41)
+    flt = StreamingFilter(imu, TrajectoryPoint(0.0, LAT0, LON0, H0, v, RPY0, f_b, w_b))
+    flt.advance_to(0.1 + 0.013)
+    assert flt.time_s == pytest.approx(0.1, abs=1e-12)
+    est = flt.estimate()
+    assert est.pose.t_s == pytest.approx(0.113, abs=1e-12)
+    d = ned_offset(flt._x[0], flt._x[1], flt._x[2], est.pose.lat_rad, est.pose.lon_rad, est.pose.alt_m)
+    np.testing.assert_allclose(d, v * 0.013, rtol=0, atol=1e-6)  # v dt, read back to first order
+    # the epoch's mean reading in its start axes: off the constant f_b by the turn, |w| |f| T / 2
+    turn = float(np.linalg.norm(w_b) * np.linalg.norm(f_b)) * 0.02 / 2
+    np.testing.assert_allclose(est.pose.f_body_mps2, f_b, rtol=0, atol=2 * turn)
+    np.testing.assert_allclose(est.pose.w_body_rps, w_b, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(est.pose.rpy_rad, RPY0, rtol=0, atol=1e-9)
+    assert est.horizontal_sigma_m == pytest.approx(math.sqrt(np.linalg.eigvalsh(flt._p[0:2, 0:2])[-1]), rel=1e-15)
+    flt.advance_to(0.5)  # not past the next epoch
+    assert flt.estimate().pose.t_s == pytest.approx(0.2, abs=1e-12) or flt.time_s == pytest.approx(0.2)
+
+
+def test_inverse_by_adjugate_equals_numpy() -> None:
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 3):
+        a = rng.standard_normal((n, n)) + 3 * np.eye(n)
+        np.testing.assert_allclose(_inv(a), np.linalg.inv(a), rtol=1e-13, atol=1e-15)
+
+
+def test_perturbed_init_navigation_error_and_nees() -> None:
+    """The start is the truth moved by d ~ N(0, initial sigmas) (true minus estimate), which
+    navigation_error reads back (to first order); NEES = e^T P^-1 e."""
+    config = FilterConfig()
+    truth_point = TrajectoryPoint(0.0, LAT0, LON0, H0, np.array([20.0, 1.0, 0.0]), RPY0, np.zeros(3), np.zeros(3))
+    d = np.random.default_rng(11).standard_normal(9) * config.initial_sigmas()[:9]
+    est = perturbed_init(truth_point, config, np.random.default_rng(11))
+    assert est.t_s == 0.0
+    np.testing.assert_allclose(truth_point.v_ned_mps - est.v_ned_mps, d[3:6], rtol=0, atol=1e-13)  # eps * 20 m/s
+    e = ned_offset(est.lat_rad, est.lon_rad, est.alt_m, LAT0, LON0, H0)
+    np.testing.assert_allclose(e, d[0:3], rtol=0, atol=1e-5)  # first-order conversions: |d|^2 / R = 4e-6 m
+    c = rotation_body_to_ned(truth_point.rpy_rad) @ rotation_body_to_ned(est.rpy_rad).T
+    np.testing.assert_allclose(Rotation.from_matrix(c).as_rotvec(), d[6:9], rtol=0, atol=1e-12)
+
+    f_b, w_b, _ = steady_readings(V_REST, RPY0, H0)
+    flt = StreamingFilter(imu_record(f_b, w_b), replace(est, v_ned_mps=np.zeros(3), f_body_mps2=f_b, w_body_rps=w_b))
+    sol = flt.solution()
+    truth = Trajectory(
+        np.array([0.0, 1.0]), np.full(2, LAT0), np.full(2, LON0), np.full(2, H0), np.zeros((2, 3)),
+        np.tile(RPY0, (2, 1)), np.zeros((2, 3)), np.zeros((2, 3)),
+    )  # fmt: skip
+    err = navigation_error(sol, truth)
+    np.testing.assert_allclose(err[0, 0:3], d[0:3], rtol=0, atol=1e-5)
+    np.testing.assert_allclose(err[0, 3:6], 0.0, atol=1e-15)
+    np.testing.assert_allclose(err[0, 6:9], d[6:9], rtol=0, atol=1e-6)  # small-angle read-back: |d|^2 ~ 3e-4
+    p0 = np.diag(config.initial_sigmas() ** 2)
+    for block, sl in (("position", slice(0, 3)), ("velocity", slice(3, 6)), ("navigation", slice(0, 9))):
+        expected = float(err[0, sl] @ np.linalg.solve(p0[sl, sl], err[0, sl]))
+        assert nees(sol, truth, block)[0] == pytest.approx(expected, rel=1e-12)
+    assert nees(sol, truth)[0] == nees(sol, truth, "position")[0]

@@ -51,7 +51,7 @@ MODULES = (
     Module("bitplanes", "harness/vision/bitplanes.py", ("test_bitplanes.py",)),
     Module("matching", "harness/vision/matching.py", ("test_matching.py",)),
     Module("strapdown", "harness/fusion/strapdown.py", ("test_jacobians.py", "test_ekf_units.py")),
-    Module("measurement", "harness/fusion/measurement.py", ("test_ekf_units.py", "test_fusion.py::test_measurement_validation")),
+    Module("measurement", "harness/fusion/measurement.py", ("test_ekf_units.py",)),
     Module("ekf", "harness/fusion/ekf.py", ("test_jacobians.py", "test_ekf_units.py")),
 )
 
