@@ -573,3 +573,78 @@ def test_perturbed_init_navigation_error_and_nees() -> None:
         expected = float(err[0, sl] @ np.linalg.solve(p0[sl, sl], err[0, sl]))
         assert nees(sol, truth, block)[0] == pytest.approx(expected, rel=1e-12)
     assert nees(sol, truth)[0] == nees(sol, truth, "position")[0]
+
+
+def spoofed_run(config: FilterConfig, acc: float, start: float = 15.0, end: float = 30.0, vmax: float = 2.0):
+    """At rest, 5 Hz GNSS (1.5 / 3 m, 0.1 m/s white) dragged north from ``start`` at ``acc`` m/s^2 up to
+    ``vmax``, position and velocity consistently (as a spoofer does)."""
+    flt = rest_filter(end, config)
+    rng = np.random.default_rng(5)
+    for k in range(1, int(end * 5)):
+        t = 0.2 * k
+        ramp = min(max(t - start, 0.0), vmax / acc) if acc else 0.0
+        off = 0.5 * acc * ramp**2 + vmax * (max(t - start, 0.0) - ramp) if acc else 0.0
+        d = rng.standard_normal(3) * np.array([1.5, 1.5, 3.0]) + np.array([off, 0.0, 0.0])
+        flt.add(truth_gnss(t, (d[0], d[1], d[2])))
+        v = rng.standard_normal(3) * 0.1 + np.array([acc * ramp, 0.0, 0.0])
+        flt.add(Measurement(t, t, "gnss_vel", v, np.eye(3) * 0.01))
+    flt.advance_to(end)
+    return flt.solution()
+
+
+def test_spoofing_monitor_flags_a_consistent_drag_and_rolls_back() -> None:
+    """A 0.1 m/s^2 drag from 15 s: the velocity monitor's windowed statistic crosses its 1e-4 quantile
+    (chi2_3: 21.1) within 10 s; GNSS is then excluded from the start of the suspicious window (at most
+    spoof_window = 50 epochs, 10 s, back). Without the monitor nothing is flagged, nor without a drag."""
+    watched = spoofed_run(FilterConfig(), 0.1)
+    assert 15.0 < watched.spoof_detected_s < 25.0
+    flagged = [u for u in watched.updates if u.reason == "spoofing"]
+    assert flagged and {u.kind for u in flagged} == {"gnss", "gnss_vel"}
+    assert watched.spoof_detected_s - 10.0 - 0.2 <= min(u.t_capture_s for u in flagged) < 15.0
+    after = [u for u in watched.updates if u.t_capture_s > watched.spoof_detected_s + 0.2]
+    assert after and all(u.reason == "spoofing" and not u.accepted for u in after[:20])
+    blind = spoofed_run(FilterConfig(spoof_kinds=()), 0.1)
+    assert math.isnan(blind.spoof_detected_s) and not any(u.reason == "spoofing" for u in blind.updates)
+    nominal = spoofed_run(FilterConfig(), 0.0)
+    assert math.isnan(nominal.spoof_detected_s) and not any(u.reason == "spoofing" for u in nominal.updates)
+
+
+def test_correlated_errors_are_states_that_decay_and_enter_the_innovation() -> None:
+    """A fix's ErrorTerm becomes one unit-variance state (P grows to 16 x 16, the gain in H's column 15);
+    between epochs its estimate decays by exp(-T / tau); a later fix naming it is predicted with it."""
+    tau = 60.0
+    gain = np.array([0.8, -0.3, 1.2])
+    term = ErrorTerm("iono.G01", tau, gain)
+    flt = rest_filter()
+    m1 = Measurement(0.2, 0.2, "gnss", truth_gnss(0.2, (2.0, 1.0, -1.0)).value, np.eye(3), errors=(term,))
+    flt.add(m1)
+    prior = rest_filter()
+    prior.advance_to(0.2)
+    flt.advance_to(0.2)
+    assert flt._p.shape == (16, 16) and flt._x.shape == (X_SIZE + 1,)
+    p_aug = np.zeros((16, 16))
+    p_aug[:15, :15] = prior._p
+    p_aug[15, 15] = 1.0
+    h = np.zeros((3, 16))
+    h[:, 0:3] = np.eye(3)
+    h[:, 15] = gain
+    dx, p_post, nis = kalman(p_aug, h, m1.cov, ned_offset(LAT0, LON0, H0, *m1.value))
+    assert flt.solution().updates[0].nis == pytest.approx(nis, rel=1e-9)
+    assert flt._x[X_SIZE] == pytest.approx(dx[15], rel=1e-9) and abs(dx[15]) > 0.1
+    np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
+    x_err = float(flt._x[X_SIZE])
+    flt.advance_to(0.24)
+    assert flt._x[X_SIZE] == pytest.approx(x_err * math.exp(-0.04 / tau), rel=1e-12)
+    # a second fix of the same key is predicted with gain * x_err, through the same state
+    twin = rest_filter()
+    twin.add(m1)
+    twin.advance_to(0.26)
+    m2 = Measurement(0.26, 0.26, "gnss", truth_gnss(0.26).value, np.eye(3), errors=(term,))
+    flt.add(m2)
+    flt.advance_to(0.26)
+    x = twin._x
+    y = ned_offset(x[0], x[1], x[2], *m2.value) - gain * x[X_SIZE]
+    _, p_post, nis = kalman(twin._p, h, m2.cov, y)
+    rec = flt.solution().updates[1]
+    assert rec.accepted and rec.nis == pytest.approx(nis, rel=1e-9)
+    np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
