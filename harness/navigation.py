@@ -46,6 +46,7 @@ __all__ = [
     "Sensors",
     "NavRun",
     "simulate_sensors",
+    "core_schedule",
     "gnss_measurements",
     "run_reference",
     "run_vision",
@@ -229,6 +230,25 @@ def vision_measurement(
     )
 
 
+def core_schedule(capture_s: np.ndarray, latency_s: float, policy: str) -> np.ndarray:
+    """When each frame's fix reaches the filter (s), for frames captured at ``capture_s`` (s,
+    increasing) on one core that takes ``latency_s`` per frame; NaN for a dropped frame.
+
+    ``policy`` "drop": a frame captured while the core is busy is dropped; "queue": it waits until the
+    core is free (first come, first served); "unlimited": every frame at ``capture + latency``."""
+    if policy not in ("drop", "queue", "unlimited"):
+        raise ValueError(f"unknown busy-core policy {policy!r}")
+    out = np.full(capture_s.shape, np.nan)
+    free = -math.inf  # when the core is free again
+    for k, t in enumerate(capture_s):
+        if policy == "drop" and t < free:
+            continue
+        start = max(t, free) if policy == "queue" else t
+        free = start + latency_s
+        out[k] = free
+    return out
+
+
 def run_vision(
     scenario: Scenario,
     name: str,
@@ -240,7 +260,11 @@ def run_vision(
     timing: str,
     progress: Callable[[int, int], None] | None = None,
 ) -> NavRun:
-    """INS + GNSS + visual fixes from ``pipeline``, closed loop through the filter's own estimate."""
+    """INS + GNSS + visual fixes from ``pipeline``, closed loop through the filter's own estimate.
+
+    The pipeline runs on one core that takes ``latency_s`` per frame (``timing.busy_core``): a frame
+    captured while it is busy is dropped ("core busy"), or waits its turn (its fix is that much older
+    when it reaches the filter), or, with "unlimited", every frame is processed at once."""
     config = _filter_config(scenario)
     flt = StreamingFilter(sensors.imu, _initial(scenario, trajectory, sensors.imu, config), config, _OUTPUT_RATE_HZ)
     for m in baro_measurements(sensors.baro):
@@ -256,6 +280,7 @@ def run_vision(
     grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
     every = scenario.output.rerun_every
+    arrivals = core_schedule(np.array([f.t_s for f in frames]), latency_s, scenario.timing.busy_core)
     for i, frame in enumerate(frames):
         if frame.t_s > flt.end_s:
             break
@@ -263,7 +288,11 @@ def run_vision(
         estimate = flt.estimate()
         corroborator.observe(frame.t_s, estimate.pose.v_ned_mps[0:2])
         predicted_sigma = _predicted_fix_sigma_m(estimate, registration)
-        fix = pipeline.process(frame, estimate.pose, predicted_sigma, keep_arrays=i % every == 0)
+        age = float(arrivals[i]) - frame.t_s  # capture to the fix reaching the filter, s
+        if math.isnan(age):
+            fix = pipeline.skip(frame, f"core busy (until {float(np.nanmax(arrivals[:i])):.2f} s): frame dropped")
+        else:
+            fix = pipeline.process(frame, estimate.pose, predicted_sigma, keep_arrays=i % every == 0)
         wall += fix.latency_s
         fixes.append(fix)
         if not fix.accepted:
@@ -286,7 +315,7 @@ def run_vision(
                 min_separation_m=0.5 * footprint if capture else 0.0,
             )
             if corroborated:
-                flt.add(vision_measurement(fix, latency_s, rays, estimate.pose.rpy_rad, registration, tau))
+                flt.add(vision_measurement(fix, age, rays, estimate.pose.rpy_rad, registration, tau))
                 pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)
             else:
                 pending[fix.index] = FixDecision(fix.index, "corroboration", False, why, estimate.pose)

@@ -457,6 +457,12 @@ class TimingConfig(_Strict):
         description="rtl-* pipelines: push every N-th frame pixel by pixel through the VHDL streaming "
         "wrapper in GHDL (0 = never; classify from the 512-window characterisation)",
     )
+    busy_core: Literal["drop", "queue", "unlimited"] = Field(
+        "drop",
+        description="one core per pipeline processes one frame at a time; a frame captured while it is busy "
+        "is 'drop'ped, or 'queue'd (its fix is older when used), or 'unlimited': every frame is processed "
+        "with the fixed latency, as if by a core of its own",
+    )
 
     @field_validator("clock_ns")
     @classmethod

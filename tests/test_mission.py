@@ -15,6 +15,7 @@ from harness.errors import OutputError, ScenarioError
 from harness.eval.report import navigation_table, run_errors
 from harness.io.run_folder import write_run
 from harness.mission import run_mission
+from harness.navigation import core_schedule
 from harness.resources import MAPS_DIR
 from harness.scenario import load_scenario
 from harness.vision.svr import DEFAULT_MODEL_PATH, load_model
@@ -350,3 +351,30 @@ def test_plot_format_writes_every_plot_in_each_format(tmp_path: Path) -> None:
     stems = ("error_cdf", "error_vs_time", "gnss", "stanford", "track")
     assert names == sorted(f"{s}.{ext}" for s in stems for ext in ("pdf", "svg"))
     assert (folder / "plots" / "track.pdf").read_bytes().startswith(b"%PDF")
+
+
+def test_one_core_drops_or_queues_the_frames_it_cannot_take() -> None:
+    """A 1.2 s pipeline under a 2 Hz camera: "drop" takes the frames at 0, 1.5, 3.0 s (every third);
+    "queue" takes every frame, frame k's fix arriving at 1.2 (k + 1) s; "unlimited" at t + 1.2 s."""
+    t = np.arange(7) * 0.5
+    drop = core_schedule(t, 1.2, "drop")
+    assert np.array_equal(np.isnan(drop), [False, True, True, False, True, True, False])
+    assert np.allclose(drop[[0, 3, 6]], t[[0, 3, 6]] + 1.2)
+    assert np.allclose(core_schedule(t, 1.2, "queue"), 1.2 * (np.arange(7) + 1))
+    assert np.allclose(core_schedule(t, 1.2, "unlimited"), t + 1.2)
+    assert np.allclose(core_schedule(t, 0.4, "drop"), t + 0.4)  # a core faster than the camera drops nothing
+    with pytest.raises(ValueError, match="unknown busy-core policy"):
+        core_schedule(t, 1.2, "juggle")
+
+
+def test_a_busy_core_drops_frames_in_a_run_and_the_used_fixes_are_as_old_as_the_latency(tmp_path: Path) -> None:
+    text = SHORT.replace('compare = ["svr-float", "canny/ccorr"]', 'compare = ["canny/ccorr"]').format(seed=3)
+    path = tmp_path / "busy.toml"
+    path.write_text(text + '[timing]\nsoftware_latency_s = 1.2\nbusy_core = "drop"\n')
+    (run,) = run_mission(load_scenario(path)).vision_runs
+    t0 = run.fixes[0].t_capture_s
+    busy = [d.index for d in run.decisions if d.reason.startswith("core busy")]
+    assert len(run.decisions) > 15
+    assert busy == [f.index for f in run.fixes if round((f.t_capture_s - t0) / 0.5) % 3]
+    ages = [u.t_arrival_s - u.t_capture_s for u in run.solution.updates if u.kind == "vision"]
+    assert ages and all(a == pytest.approx(1.2) for a in ages)

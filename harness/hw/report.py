@@ -32,12 +32,17 @@ def hardware_table(scenario_path: str | Path, progress: Progress | None = None) 
         e = by_name[detector_name(arch)]
         area = synthesize(arch.id)
         outage = e.phase == "outage"
+        dropped = sum(d.reason.startswith("core busy") for d in e.run.decisions)
+        ages = [u.t_arrival_s - u.t_capture_s for u in e.run.solution.updates if u.kind == "vision" and u.accepted]
         rows.append(
             (
                 arch.id,
                 str(arch.cycles_per_window(n_sv)),
                 e.run.timing.split(": ", 1)[-1],
                 f"{e.run.latency_s * 1e3:.3f}",
+                f"{len(e.run.decisions) - dropped} / {dropped}",
+                str(sum(d.used for d in e.run.decisions)),
+                f"{np.median(ages):.3f}" if ages else "-",
                 str(area.luts),
                 str(area.ffs),
                 str(area.dsp48),
@@ -50,6 +55,9 @@ def hardware_table(scenario_path: str | Path, progress: Progress | None = None) 
         "cycles/window",
         "timing model",
         "latency per frame (ms)",
+        "frames processed / dropped",
+        "fixes used",
+        "fix age at use, median (s)",
         "LUTs",
         "FFs",
         "DSP48",
@@ -62,10 +70,15 @@ def hardware_table(scenario_path: str | Path, progress: Progress | None = None) 
 def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tuple[Table, str]:
     """Fly ``scenario_ref`` with every rtl-* pipeline; the table and the page ``results/hardware.md``."""
     table, where = hardware_table(scenario_ref, progress)
+    policy = load_scenario(scenario_ref).timing.busy_core
     page = (
         f"# Hardware architectures in the navigation loop\n\nScenario {where}. Regenerate with "
-        f"`harness hardware {scenario_ref}`. Latency = cycles per window (measured in the GHDL cosimulation) x "
-        "clock period x windows per camera frame; area from `harness synth` (Yosys synth_xilinx, xc7).\n\n"
+        f"`harness hardware {scenario_ref}`. Latency = cycles per window (the formula of `harness/hw/timing.py`, "
+        "which the GHDL cosimulation tests measure exactly) x clock period x windows per camera frame; it counts "
+        "the classifier only, not orthorectification, binarisation or correlation. Each pipeline has one core "
+        f'(`timing.busy_core` = "{policy}"; with "drop" a frame captured while the core is still busy with '
+        'the previous one is dropped, with "queue" it waits). Area from `harness synth` (Yosys synth_xilinx, '
+        "xc7).\n\n"
         f"{versions_note()}\n\n{table.to_markdown()}"
     )
     return table, page

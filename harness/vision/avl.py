@@ -298,6 +298,10 @@ class AvlPipeline:
         self.camera = camera
         self.config = config or AvlConfig()
 
+    def skip(self, frame: CameraFrame, reason: str) -> AvlFix:
+        """The outcome of a frame that is not processed at all, for ``reason``."""
+        return self._no_fix(frame, reason, time.perf_counter(), {})
+
     def _no_fix(self, frame: CameraFrame, reason: str, started: float, stage: dict[str, float]) -> AvlFix:
         nan = float("nan")
         return AvlFix(
