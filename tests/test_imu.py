@@ -11,7 +11,7 @@ import pytest
 
 from harness.flight.trajectory import Trajectory
 from harness.sensors.baro import simulate_baro
-from harness.sensors.imu import GRADES, ImuGrade, get_grade, simulate_imu
+from harness.sensors.imu import GRADES, ImuGrade, get_grade, recorded_imu, simulate_imu
 
 DEG = math.pi / 180.0
 G0 = 9.80665
@@ -202,3 +202,29 @@ def test_baro_is_truth_plus_slow_bias_plus_noise() -> None:
     assert baro.total_sigma_m == pytest.approx(math.hypot(0.5, 2.0))
     again = simulate_baro(traj, rate_hz=25.0, noise_m=0.5, bias_sigma_m=2.0, bias_tau_s=5.0, seed=4)
     np.testing.assert_array_equal(baro.alt_m, again.alt_m)
+
+
+def test_recorded_imu_is_resampled_by_linear_interpolation_with_unknown_errors() -> None:
+    """A log's IMU (jittered clock, 97 Hz) to 50 Hz over [0, 2 s]: each column interpolated linearly,
+    the error states unknown (NaN), the grade the filter assumes; samples short of the span refused."""
+    rng = np.random.default_rng(2)
+    t = np.sort(np.concatenate([[-0.013, 2.02], rng.uniform(0.0, 2.0, 192)]))
+    f = np.column_stack([np.sin(3 * t), 0.2 * t, -9.8 + np.cos(t)])
+    w = np.column_stack([0.1 * t, -0.05 * t**2, np.full(t.size, 0.02)])
+    imu = recorded_imu(t, f, w, 2.0, "tactical", 50.0)
+    assert len(imu) == 101 and imu.rate_hz == 50.0 and imu.grade is get_grade("tactical")
+    np.testing.assert_allclose(imu.t_s, np.arange(101) / 50.0, rtol=0, atol=1e-12)
+    for k in range(3):
+        np.testing.assert_array_equal(imu.f_body_mps2[:, k], np.interp(imu.t_s, t, f[:, k]))
+        np.testing.assert_array_equal(imu.w_body_rps[:, k], np.interp(imu.t_s, t, w[:, k]))
+    for unknown in (imu.accel_bias_mps2, imu.gyro_bias_rps, imu.accel_turn_on_mps2, imu.gyro_turn_on_rps):
+        assert unknown.shape[-1] == 3 and np.isnan(unknown).all()
+    assert imu.accel_bias_mps2.shape == imu.gyro_bias_rps.shape == (101, 3)
+    assert imu.accel_matrix.shape == imu.gyro_matrix.shape == (3, 3)
+    assert np.isnan(imu.accel_matrix).all() and np.isnan(imu.gyro_matrix).all()
+    for lo, hi in ((0.01, 2.02), (-0.01, 1.99)):
+        inside = (t >= lo) & (t <= hi)
+        with pytest.raises(ValueError, match=r"the IMU samples cover .* s, not 0\.\.2\.000 s"):
+            recorded_imu(t[inside], f[inside], w[inside], 2.0, "tactical", 50.0)
+    with pytest.raises(ValueError, match="cover"):  # one sample is no record, even at the one instant asked
+        recorded_imu(np.zeros(1), f[:1], w[:1], 0.0, "tactical", 50.0)
