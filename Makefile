@@ -71,6 +71,7 @@ synth: $(STAMP) ghdl yosys
 bench: $(STAMP) ghdl
 	$(BIN)/python benchmarks/bench_edges.py
 	$(BIN)/python benchmarks/bench_run.py default
+	$(BIN)/python benchmarks/bench_growth.py default
 	$(BIN)/python benchmarks/bench_hw.py
 	$(BIN)/python benchmarks/bench_sweep.py
 
