@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from harness.flight.trajectory import Trajectory
+from harness.rng import generator
 from harness.sensors.baro import simulate_baro
 from harness.sensors.imu import GRADES, ImuGrade, get_grade, recorded_imu, simulate_imu
 
@@ -228,3 +229,60 @@ def test_recorded_imu_is_resampled_by_linear_interpolation_with_unknown_errors()
             recorded_imu(t[inside], f[inside], w[inside], 2.0, "tactical", 50.0)
     with pytest.raises(ValueError, match="cover"):  # one sample is no record, even at the one instant asked
         recorded_imu(np.zeros(1), f[:1], w[:1], 0.0, "tactical", 50.0)
+
+
+def test_turn_on_errors_are_zero_mean_with_the_grade_sigmas_over_seeds() -> None:
+    """Over 400 runs (1200 draws per kind): scale factors, misalignments and turn-on biases have mean 0
+    and the grade's sigma. Sampling bounds for N = 1200: |mean| < 5 sigma / sqrt(N) = 0.14 sigma and the
+    sample sigma within 5 / sqrt(2 N) = 10 %; the six misalignments of one matrix are distinct draws."""
+    grade = only(
+        GRADES["consumer"],
+        accel_scale_factor=0.01, gyro_scale_factor=0.002, accel_misalignment_rad=0.003, gyro_misalignment_rad=0.004,
+        accel_turn_on_sigma=0.2, gyro_turn_on_sigma=1e-3,
+    )  # fmt: skip
+    runs = [simulate_imu(static_trajectory(0.1), grade, 50.0, seed=s) for s in range(400)]
+    off = ~np.eye(3, dtype=bool)
+    draws = {
+        "accel scale factor": (np.array([np.diag(r.accel_matrix) - 1.0 for r in runs]), 0.01),
+        "gyro scale factor": (np.array([np.diag(r.gyro_matrix) - 1.0 for r in runs]), 0.002),
+        "accel misalignment": (np.array([r.accel_matrix[off] for r in runs]), 0.003),
+        "gyro misalignment": (np.array([r.gyro_matrix[off] for r in runs]), 0.004),
+        "accel turn-on": (np.array([r.accel_turn_on_mps2 for r in runs]), 0.2),
+        "gyro turn-on": (np.array([r.gyro_turn_on_rps for r in runs]), 1e-3),
+    }
+    for name, (x, sigma) in draws.items():
+        n = x.size
+        assert abs(x.mean()) < 5.0 * sigma / math.sqrt(n), name
+        assert x.std() == pytest.approx(sigma, rel=5.0 / math.sqrt(2.0 * n)), name
+    assert all(len(set(r.gyro_matrix[off])) == 6 and len(set(r.accel_matrix[off])) == 6 for r in runs[:5])
+    # the turn-on stream is the named one (module doc): its first three draws are the accelerometer's
+    expected = generator(7, "imu.turn_on").normal(0.0, 1.0, 3) * 0.2
+    np.testing.assert_array_equal(
+        simulate_imu(static_trajectory(0.1), grade, 50.0, seed=7).accel_turn_on_mps2, expected
+    )
+
+
+def test_bias_random_walk_starts_at_zero_and_grows_as_the_square_root_of_time() -> None:
+    """Random walk K only: b_0 = 0, b_1 != 0, and over 300 runs the sigma at t is K sqrt(t) (each axis
+    its own walk), within 5 / sqrt(2 N) for N = 900 draws."""
+    k_g, k_a = 1e-4, 2e-3
+    grade = only(GRADES["consumer"], gyro_bias_random_walk=k_g, accel_bias_random_walk=k_a)
+    runs = [simulate_imu(static_trajectory(4.0), grade, 25.0, seed=s) for s in range(300)]
+    for r in runs[:3]:
+        assert np.all(r.gyro_bias_rps[0] == 0.0) and np.all(r.gyro_bias_rps[1] != 0.0)
+    for attr, k in (("gyro_bias_rps", k_g), ("accel_bias_mps2", k_a)):
+        for i, t in ((25, 1.0), (100, 4.0)):
+            x = np.array([getattr(r, attr)[i] for r in runs])
+            assert x.std() == pytest.approx(k * math.sqrt(t), rel=5.0 / math.sqrt(2.0 * x.size)), (attr, t)
+
+
+def test_sampling_clock_defaults_and_slow_rates() -> None:
+    traj = static_trajectory(4.0)
+    late = Trajectory(
+        traj.t_s + 5.0, traj.lat_rad, traj.lon_rad, traj.alt_m, traj.v_ned_mps, traj.rpy_rad, traj.f_body_mps2,
+        traj.w_body_rps,
+    )  # fmt: skip
+    imu = simulate_imu(late, "ideal", seed=0)
+    assert imu.rate_hz == 200.0 and len(imu) == 801 and imu.t_s[0] == 5.0 and imu.t_s[-1] == pytest.approx(9.0)
+    slow = simulate_imu(traj, "ideal", 0.5, seed=0)  # any positive rate
+    np.testing.assert_allclose(slow.t_s, [0.0, 2.0, 4.0])
