@@ -13,6 +13,7 @@ from harness.sensors.gnss import BubbleField, ReceiverConfig, simulate_receiver
 from harness.sensors.gnss.scintillation import (
     CHIP_LENGTH_M,
     CSM_RATE_HZ,
+    ScintillationWindow,
     butterworth_cutoff_hz,
     combine_s4,
     csm_field,
@@ -174,3 +175,19 @@ def test_evening_bubble_over_sjc_removes_several_links_at_once() -> None:
         for s4, tracked in zip(e.s4, e.tracked, strict=True):
             if s4 >= 0.707:
                 assert not tracked
+
+
+def test_scintillation_window_is_on_inside_its_half_open_span_everywhere() -> None:
+    w = ScintillationWindow(10.0, 20.0, 0.6, tau0_s=0.3)
+    t = np.array([9.99, 10.0, 15.0, 19.99, 20.0])
+    hours = np.zeros(5)
+    assert w.active(t, hours).tolist() == [False, True, True, True, False]
+    ipp = np.zeros((5, 4))
+    s4 = w.vertical_s4(t, hours, ipp, ipp + 1.0)
+    assert s4.shape == (5, 4)
+    np.testing.assert_array_equal(s4, np.array([0.0, 0.6, 0.6, 0.6, 0.0])[:, None] * np.ones((1, 4)))
+    assert w.tau0_s == 0.3 and ScintillationWindow(0.0, 1.0, 0.0).tau0_s == 0.5
+    ScintillationWindow(0.0, 1.0, 1.0)  # the bounds are allowed
+    for bad in ((5.0, 5.0, 0.5, 0.5), (0.0, 1.0, 1.01, 0.5), (0.0, 1.0, -0.01, 0.5), (0.0, 1.0, 0.5, 0.0)):
+        with pytest.raises(ValueError, match="need end_s > start_s, 0 <= s4 <= 1, tau0_s > 0"):
+            ScintillationWindow(*bad)
