@@ -126,3 +126,74 @@ def test_committed_vhdl_package_holds_the_rounded_constants(model: SvrModel) -> 
     exp = [min(round(math.exp(-model.gamma * d) * 2.0**EXP_FRAC), MAG_MAX) for d in range(N_DISTANCES)]
     assert _vhdl_numbers(text, "EXP_LUT_c") == exp
     assert _vhdl_numbers(text, "BIAS_c") == [round(model.bias * 2.0**frac)]
+
+
+# --- aimed at mutants that survived the tests above (make mutation) -------------------------------
+
+
+def synthetic(dual_coef: list[float], bias: float = 0.0) -> SvrModel:
+    """An SVR of len(dual_coef) support vectors (windows 0, 1, 2, ...) with the shipped model's gamma."""
+    n = len(dual_coef)
+    svs = ((np.arange(n)[:, None] >> np.arange(9)[None, :]) & 1).astype(np.uint8)
+    return SvrModel(svs, np.array(dual_coef, dtype=np.float64), bias + 0.5, 0.5, 0.7, {}, "0" * 64)
+
+
+@pytest.mark.parametrize("largest", [0.0, 0.3, 1.0 - 2.0**-17, 1.0 - 2.0**-19, 1.0, 1.5, 3.0, 5.7, 40.0])
+def test_alpha_integer_bits_of_synthetic_models(largest: float) -> None:
+    """The fewest I >= 0 for any largest |alpha|, including 0 (no bits), values that round up across a
+    power of two (1 - 2^-19 needs I = 1) and values just below (1 - 2^-17 fits I = 0)."""
+    m = synthetic([largest, -0.5 * largest, 0.25 * largest])
+    fixed = FixedPointModel.from_model(m)
+    assert fixed.alpha_int_bits == expected_int_bits(m)
+    assert int(fixed.alpha_mag.max()) <= MAG_MAX
+    if largest == 0.0:
+        assert fixed.alpha_int_bits == 0 and not fixed.alpha_mag.any()
+
+
+@pytest.mark.parametrize(("n_sv", "guard"), [(1, 1), (2, 1), (3, 2), (4, 2), (5, 3), (8, 3), (9, 4)])
+def test_accumulator_has_ceil_log2_n_sv_guard_bits_at_least_one(n_sv: int, guard: int) -> None:
+    assert FixedPointModel.from_model(synthetic([0.5] * n_sv)).acc_bits == 18 + guard
+
+
+def test_bias_must_fit_the_accumulator_exactly_to_its_two_limits() -> None:
+    """acc_bits = 19 for two support vectors, I = 0: bias_q in [-2^18, 2^18 - 1] fits, one LSB past fails."""
+    lsb = 2.0**-MAG_BITS
+    limit = 2**18
+    for bias_q in (-limit, limit - 1):
+        assert FixedPointModel.from_model(synthetic([0.5, -0.5], bias_q * lsb)).bias_q == bias_q
+    for bias_q in (-limit - 1, limit):
+        with pytest.raises(ValueError, match="does not fit the 19-bit accumulator"):
+            FixedPointModel.from_model(synthetic([0.5, -0.5], bias_q * lsb))
+
+
+def test_only_negative_alphas_carry_the_sign_bit() -> None:
+    fixed = FixedPointModel.from_model(synthetic([0.5, 0.0, -0.25]))
+    assert fixed.alpha_negative.tolist() == [False, False, True]
+
+
+def bare(alpha_mag: list[int], negative: list[bool], bias_q: int = 0) -> FixedPointModel:
+    """A datapath with EXP = 2^17 at every distance, so each product is |alpha_q| itself (acc_bits 19)."""
+    n = len(alpha_mag)
+    svs = np.zeros((n, 9), np.uint8)
+    return FixedPointModel(
+        svs, np.array(alpha_mag), np.array(negative), np.full(10, 1 << 17), bias_q, 0, 19, "0" * 64
+    )  # fmt: skip
+
+
+def test_accumulator_range_is_the_signed_width_exactly() -> None:
+    """19-bit two's complement holds -2^18 .. 2^18 - 1; one past either end raises."""
+    window = np.zeros((1, 9), np.uint8)
+    ok = [([131071, 131072], [False, False], 2**18 - 1), ([131072, 131072], [True, True], -(2**18))]
+    for mags, neg, acc in ok:
+        assert bare(mags, neg).accumulator(window).tolist() == [acc]
+    for mags, neg in (([131072, 131072], [False, False]), ([131072, 131073], [True, True])):
+        with pytest.raises(OverflowError, match="accumulator exceeds 19 bits"):
+            bare(mags, neg).accumulator(window)
+
+
+def test_decision_zero_is_an_edge() -> None:
+    """Edge when acc + bias >= 0 (the sign bit is 0): a decision of exactly 0 is an edge, -1 is not."""
+    window = np.zeros((1, 9), np.uint8)
+    for bias_q, edge in ((-100, 1), (-101, 0), (-99, 1)):
+        out = bare([100], [False], bias_q).classify(window)
+        assert out.dtype == np.uint8 and out.tolist() == [edge]
