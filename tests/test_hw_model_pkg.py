@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from harness.hw import vhdl_model
 from harness.hw.vhdl_model import MODEL_PACKAGE_PATH, hdl_sources, render_model_package, write_model_package
 from harness.vision.fixedpoint import FixedPointModel
 from harness.vision.svr import DEFAULT_MODEL_PATH, load_model
@@ -134,3 +135,45 @@ def test_cosim_cache_key_changes_with_the_quantisation_not_only_the_model() -> N
     assert floored_lut.model_hash == fixed.model_hash
     keys = {cache_key(fixed), cache_key(floored_lut), cache_key(other_alpha)}
     assert len(keys) == 3
+
+
+# --- aimed at mutants that survived the tests above (make mutation) -------------------------------
+
+
+def _flat(alpha_mag: int, negative: bool, bias_q: int) -> FixedPointModel:
+    """One support vector, EXP = 2^17 at every distance: every window's decision is +-alpha_mag + bias_q."""
+    return FixedPointModel(
+        np.zeros((1, 9), np.uint8), np.array([alpha_mag]), np.array([negative]), np.full(10, 1 << 17), bias_q, 0, 19,
+        "0" * 64,
+    )  # fmt: skip
+
+
+def test_decision_rom_range_is_the_signed_accumulator_width_exactly() -> None:
+    """acc + bias must fit 19 bits, -2^18 .. 2^18 - 1; one past either end is refused."""
+    half = 1 << 17
+    for alpha, negative, bias_q in ((half, False, half - 1), (half, True, -half)):
+        parsed = parse_package(render_model_package(_flat(alpha, negative, bias_q)))
+        assert set(parsed["decision_rom"].tolist()) == {(-alpha if negative else alpha) + bias_q}
+    for alpha, negative, bias_q in ((half, False, half), (half, True, -half - 1)):
+        with pytest.raises(ValueError, match="acc \\+ bias exceeds the 19-bit accumulator"):
+            render_model_package(_flat(alpha, negative, bias_q))
+
+
+def test_edge_rom_marks_a_decision_of_zero_as_an_edge() -> None:
+    for bias_q, edge in ((-100, 1), (-101, 0)):
+        parsed = parse_package(render_model_package(_flat(100, False, bias_q)))
+        assert parsed["edge_rom"].tolist() == [edge] * 512
+
+
+def test_write_model_package_makes_missing_folders_and_overwrites(tmp_path: Path, committed: str) -> None:
+    out = tmp_path / "a" / "b" / "svm_model_pkg.vhd"
+    for _ in range(2):
+        assert write_model_package(DEFAULT_MODEL_PATH, out) == out
+        assert out.read_text(encoding="utf-8") == committed
+
+
+def test_file_list_comments_are_cut_at_the_first_hash(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    listing = tmp_path / "files.txt"
+    listing.write_text("# header\n  a.vhd  # the first # and more\n\nb.vhd\n#c.vhd\n", encoding="utf-8")
+    monkeypatch.setattr(vhdl_model, "FILES_LIST", listing)
+    assert hdl_sources() == [vhdl_model.HDL_DIR / "a.vhd", vhdl_model.HDL_DIR / "b.vhd"]
