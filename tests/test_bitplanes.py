@@ -12,7 +12,14 @@ from harness.vision.bitplanes import apply_truth_table_packed, compile_truth_tab
 from harness.vision.edges import make_detector
 from harness.vision.edges.base import WindowDetector
 from harness.vision.preprocess import binarise, otsu_threshold, to_gray
-from harness.vision.windows import N_PATTERNS, all_patterns, apply_truth_table, classify_directly, pattern_index
+from harness.vision.windows import (
+    N_PATTERNS,
+    all_patterns,
+    apply_truth_table,
+    classify_directly,
+    fast_pattern_indices,
+    pattern_index,
+)
 
 SIZES = [(3, 3), (3, 4), (3, 64), (3, 65), (3, 130), (4, 3), (130, 3), (5, 6), (8, 8), (64, 64), (63, 127),
          (65, 192), (240, 320), (129, 200)]  # fmt: skip
@@ -119,3 +126,28 @@ def test_detectors_use_the_fast_path_exactly() -> None:
         mask = np.zeros_like(gray)
         mask[20:300, 30:200] = 1
         assert np.array_equal(detector.detect(gray, mask), detector.detect_directly(gray, mask))
+
+
+# --- aimed at mutants that survived the tests above (make mutation) -------------------------------
+
+
+def test_pattern_indices_pad_with_zeros_outside_the_image() -> None:
+    """All ones, 4 x 4: inside, every window is pattern 511; at the top-left corner only window pixels
+    (1..2, 1..2), bits 4, 5, 7, 8, lie on the image: 16 + 32 + 128 + 256 = 432 (reflection would give 511)."""
+    idx = fast_pattern_indices(np.ones((4, 4), np.uint8))
+    assert idx.dtype == np.uint16 and idx[1, 1] == idx[2, 2] == 511
+    assert idx[0, 0] == 432 and idx[3, 3] == 1 + 2 + 8 + 16 and idx[0, 1] == 8 + 16 + 32 + 64 + 128 + 256
+
+
+def test_scalar_paths_take_any_binary_dtype_and_give_uint8() -> None:
+    table = TABLES["random-1"]
+    binary = np.random.default_rng(8).integers(0, 2, (9, 13)).astype(np.uint8)
+    expected = apply_truth_table(binary, table)
+    assert expected.dtype == np.uint8
+    for other in (binary.astype(bool), binary.astype(np.int64), binary.astype(np.float64)):
+        np.testing.assert_array_equal(apply_truth_table(other, table), expected)
+    direct = classify_directly(binary, lambda w: table[pattern_index(w)])
+    assert direct.dtype == np.uint8
+    np.testing.assert_array_equal(direct, expected)
+    with pytest.raises(ValueError, match=r"a truth table has 512 entries, got shape \(256,\)"):
+        apply_truth_table(binary, np.zeros(256, np.uint8))
