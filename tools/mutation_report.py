@@ -151,7 +151,9 @@ def run_module(module: Module, jobs: int) -> float:
     return time.monotonic() - start
 
 
-STATUS = {1: "killed", 3: "killed", 0: "survived", 36: "timeout", 24: "timeout", -24: "timeout", 152: "timeout"}
+STATUS = {1: "killed", 3: "killed", 0: "survived", 33: "no tests", 5: "no tests"}
+STATUS |= {code: "timeout" for code in (36, 24, -24, 152, 255)}
+VERDICTS = ("killed", "survived", "timeout", "no tests", "not run")
 
 
 def verdicts(module: Module) -> dict[str, str]:
@@ -194,31 +196,28 @@ def write_report(rows: list[tuple[Module, dict[str, str], float | None]], plante
     lines = [
         "# Mutation testing",
         "",
-        "Made by `make mutation` (tools/mutation_report.py, mutmut; each mutant runs only its module's tests",
-        "that reach the mutated function). Killed % counts timeouts as killed; the goal is >= 85 % per module.",
+        "Made by `make mutation` (tools/mutation_report.py, mutmut): each module is mutated alone and each",
+        "mutant runs only the listed tests that reach the mutated function. Killed % counts timeouts as",
+        "killed and is taken over all mutants; the goal is >= 85 % per module. `no tests`: mutants in",
+        "functions none of the listed tests calls; `not run`: not reached yet (a stopped run).",
         "",
-        "| module | source | tests | killed | survived | timeout | other | total | killed % | minutes |",
-        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| module | source | tests | killed | survived | timeout | no tests | not run | total | killed % | minutes |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     notes: list[str] = []
     for module, result, seconds in rows:
-        count = {s: sum(1 for v in result.values() if v == s) for s in ("killed", "survived", "timeout")}
+        count = {s: sum(1 for v in result.values() if v == s) for s in VERDICTS}
         total = len(result)
-        other = total - sum(count.values())
         share = f"{100.0 * (count['killed'] + count['timeout']) / total:.1f}" if total else "not run"
         minutes = f"{seconds / 60:.0f}" if seconds is not None else ""
         tests = ", ".join(f"`{t}`" for t in module.tests)
-        lines.append(
-            f"| {module.name} | `{module.source}` | {tests} | {count['killed']} | {count['survived']} "
-            f"| {count['timeout']} | {other} | {total} | {share} | {minutes} |"
-        )
+        cells = " | ".join(str(count[s]) for s in VERDICTS)
+        lines.append(f"| {module.name} | `{module.source}` | {tests} | {cells} | {total} | {share} | {minutes} |")
         reasons = judged.get(module.name, {})
         for name in sorted(n for n, v in result.items() if v == "survived"):
             short = name.rsplit(".", 1)[-1]
-            why = reasons.get(short)
-            notes.append(f"- {module.name} `{short}`: " + (why if why else "**not yet judged**"))
-    lines += ["", "## Survivors", "", "Each with why it is harmless (`mutmut show <name>` in the module's", ""]
-    lines[-2] = "Each with why it is harmless (`mutmut show <module path>.<name>` in `.cache/mutation/<module>/`)."
+            notes.append(f"- {module.name} `{short}`: {reasons.get(short, '**not judged yet**')}")
+    lines += ["", "## Survivors", "", "Why each is harmless (`mutmut show` in `.cache/mutation/<module>/`).", ""]
     lines += notes or ["(none)"]
     lines += ["", "## Planted regressions", "", "| regression | killed by | killed |", "| --- | --- | --- |"]
     lines += [f"| {p.what} | `{p.test}` | {'yes' if ok else '**no**'} |" for p, ok in planted]
