@@ -575,15 +575,17 @@ def test_perturbed_init_navigation_error_and_nees() -> None:
     assert nees(sol, truth)[0] == nees(sol, truth, "position")[0]
 
 
-def spoofed_run(config: FilterConfig, acc: float, start: float = 15.0, end: float = 30.0, vmax: float = 2.0):
-    """At rest, 5 Hz GNSS (1.5 / 3 m, 0.1 m/s white) dragged north from ``start`` at ``acc`` m/s^2 up to
-    ``vmax``, position and velocity consistently (as a spoofer does)."""
+def spoofed_run(config: FilterConfig, acc: float, start: float = 15.0, stop: float = 22.0, end: float = 40.0):
+    """At rest, 5 Hz GNSS (1.5 / 3 m, 0.1 m/s white) dragged north from ``start`` to ``stop`` at ``acc``
+    m/s^2 (up to 2 m/s), position and velocity consistently (as a spoofer does), then true again."""
     flt = rest_filter(end, config)
     rng = np.random.default_rng(5)
+    vmax = 2.0
     for k in range(1, int(end * 5)):
         t = 0.2 * k
-        ramp = min(max(t - start, 0.0), vmax / acc) if acc else 0.0
-        off = 0.5 * acc * ramp**2 + vmax * (max(t - start, 0.0) - ramp) if acc else 0.0
+        on = acc > 0.0 and start < t < stop
+        ramp = min(t - start, vmax / acc) if on else 0.0
+        off = 0.5 * acc * ramp**2 + vmax * (t - start - ramp) if on else 0.0
         d = rng.standard_normal(3) * np.array([1.5, 1.5, 3.0]) + np.array([off, 0.0, 0.0])
         flt.add(truth_gnss(t, (d[0], d[1], d[2])))
         v = rng.standard_normal(3) * 0.1 + np.array([acc * ramp, 0.0, 0.0])
@@ -592,10 +594,12 @@ def spoofed_run(config: FilterConfig, acc: float, start: float = 15.0, end: floa
     return flt.solution()
 
 
-def test_spoofing_monitor_flags_a_consistent_drag_and_rolls_back() -> None:
-    """A 0.1 m/s^2 drag from 15 s: the velocity monitor's windowed statistic crosses its 1e-4 quantile
-    (chi2_3: 21.1) within 10 s; GNSS is then excluded from the start of the suspicious window (at most
-    spoof_window = 50 epochs, 10 s, back). Without the monitor nothing is flagged, nor without a drag."""
+def test_spoofing_monitor_flags_a_consistent_drag_rolls_back_and_readmits() -> None:
+    """A 0.1 m/s^2 drag from 15 to 22 s: the velocity monitor's windowed statistic crosses its 1e-4
+    quantile (chi2_3: 21.1) within 10 s; GNSS is excluded from the start of the suspicious window (at most
+    spoof_window = 50 epochs, 10 s, back) and readmitted once full windows of both kinds collected since
+    the detection are back under their 99 % gates (the drag has ended by then). Watching the horizontal position instead
+    also flags it; without the monitor nothing is flagged, nor without a drag."""
     watched = spoofed_run(FilterConfig(), 0.1)
     assert 15.0 < watched.spoof_detected_s < 25.0
     flagged = [u for u in watched.updates if u.reason == "spoofing"]
@@ -603,6 +607,11 @@ def test_spoofing_monitor_flags_a_consistent_drag_and_rolls_back() -> None:
     assert watched.spoof_detected_s - 10.0 - 0.2 <= min(u.t_capture_s for u in flagged) < 15.0
     after = [u for u in watched.updates if u.t_capture_s > watched.spoof_detected_s + 0.2]
     assert after and all(u.reason == "spoofing" and not u.accepted for u in after[:20])
+    readmitted = max(u.t_capture_s for u in flagged)
+    assert watched.spoof_detected_s + 10.0 - 0.4 <= readmitted < 36.0  # a full window after the detection
+    assert all(u.reason == "accepted" for u in watched.updates if u.t_capture_s > readmitted + 0.2)
+    position = spoofed_run(FilterConfig(spoof_kinds=("gnss",)), 0.1)
+    assert 15.0 < position.spoof_detected_s < 30.0 and position.spoof_detected_s != watched.spoof_detected_s
     blind = spoofed_run(FilterConfig(spoof_kinds=()), 0.1)
     assert math.isnan(blind.spoof_detected_s) and not any(u.reason == "spoofing" for u in blind.updates)
     nominal = spoofed_run(FilterConfig(), 0.0)
@@ -648,3 +657,17 @@ def test_correlated_errors_are_states_that_decay_and_enter_the_innovation() -> N
     rec = flt.solution().updates[1]
     assert rec.accepted and rec.nis == pytest.approx(nis, rel=1e-9)
     np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
+
+
+def test_error_states_unused_for_drop_tau_correlation_times_are_dropped() -> None:
+    """error_state_drop_tau = 5: a state last named more than 5 tau ago goes when the next fix adds or
+    names states; one named within 5 tau stays."""
+    flt = rest_filter()
+    slow, fast, other = (ErrorTerm(k, tau, np.ones(3)) for k, tau in (("slow", 60.0), ("fast", 0.02), ("other", 1.0)))
+    flt.add(Measurement(0.1, 0.1, "gnss", truth_gnss(0.1).value, np.eye(3) * 4, errors=(slow, fast)))
+    flt.add(Measurement(0.18, 0.18, "gnss", truth_gnss(0.18).value, np.eye(3) * 4, errors=(other,)))  # 0.08 s < 5 tau
+    flt.advance_to(0.18)
+    assert flt._book.errors.keys == ("slow", "fast", "other") and flt._p.shape == (18, 18)
+    flt.add(Measurement(0.4, 0.4, "gnss", truth_gnss(0.4).value, np.eye(3) * 4, errors=(other,)))  # 0.3 s > 5 tau
+    flt.advance_to(0.4)
+    assert flt._book.errors.keys == ("slow", "other") and flt._p.shape == (17, 17) and len(flt._x) == X_SIZE + 2
