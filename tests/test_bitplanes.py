@@ -151,3 +151,22 @@ def test_scalar_paths_take_any_binary_dtype_and_give_uint8() -> None:
     np.testing.assert_array_equal(direct, expected)
     with pytest.raises(ValueError, match=r"a truth table has 512 entries, got shape \(256,\)"):
         apply_truth_table(binary, np.zeros(256, np.uint8))
+
+
+def test_parity_is_a_chain_of_eight_xors_in_one_reused_buffer() -> None:
+    """Parity of the nine pixels: every diagram node is 'the next variable XOR the rest', one word XOR
+    each, 8 in all; each intermediate is read once by the next step, so a single work buffer serves them
+    all and the last step writes the output (-1)."""
+    parity = (all_patterns().sum(axis=1) % 2).astype(np.uint8)
+    program = compile_truth_table(parity)
+    assert program.n_operations == 8 and all(op == "xor" for op, _, _ in program.steps)
+    assert program.slots == (0,) * 7 + (-1,) and program.n_slots == 1
+    binary = np.random.default_rng(9).integers(0, 2, (20, 70)).astype(np.uint8)
+    np.testing.assert_array_equal(apply_truth_table_packed(binary, parity), apply_truth_table(binary, parity))
+
+
+@pytest.mark.parametrize("value", [0, 1])
+def test_constant_tables_compile_to_no_steps(value: int) -> None:
+    program = compile_truth_table(np.full(N_PATTERNS, value, np.uint8))
+    assert (program.steps, program.result, program.constant) == ((), None, value)
+    assert (program.slots, program.n_slots, program.n_operations) == ((), 0, 0)
