@@ -15,7 +15,15 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from harness.flight.trajectory import Trajectory, TrajectoryPoint
-from harness.fusion.ekf import FilterConfig, StreamingFilter, _inv, navigation_error, nees, perturbed_init
+from harness.fusion.ekf import (
+    FilterConfig,
+    StreamingFilter,
+    _inv,
+    navigation_error,
+    nees,
+    perturbed_init,
+    run_filter,
+)
 from harness.fusion.measurement import BARO_BIAS_KEY, ErrorTerm, Measurement, baro_measurements
 from harness.fusion.strapdown import (
     OMEGA_IE,
@@ -671,3 +679,29 @@ def test_error_states_unused_for_drop_tau_correlation_times_are_dropped() -> Non
     flt.add(Measurement(0.4, 0.4, "gnss", truth_gnss(0.4).value, np.eye(3) * 4, errors=(other,)))  # 0.3 s > 5 tau
     flt.advance_to(0.4)
     assert flt._book.errors.keys == ("slow", "other") and flt._p.shape == (17, 17) and len(flt._x) == X_SIZE + 2
+
+
+def test_run_filter_is_the_streaming_filter_run_to_the_end() -> None:
+    f_b, w_b, _ = steady_readings(V_REST, RPY0, H0)
+    imu = imu_record(f_b, w_b, n=101)
+    init = TrajectoryPoint(0.0, LAT0, LON0, H0, V_REST, RPY0, f_b, w_b)
+    bias = (np.array([0.01, -0.02, 0.03]), np.array([1e-4, 2e-4, -3e-4]))
+    fixes = [truth_gnss(0.3, (1.0, 0.0, 0.0)), truth_vision(0.2, (0.0, 2.0))]
+    config = FilterConfig(gate_reset_count=2)
+    sol = run_filter(imu, fixes, init, config, 5.0, init_bias=bias)
+    flt = StreamingFilter(imu, init, config, 5.0, init_bias=bias)
+    assert flt.config is config
+    np.testing.assert_array_equal(flt._x[15:18], bias[0])
+    np.testing.assert_array_equal(flt._x[18:21], bias[1])
+    for m in fixes:
+        flt.add(m)
+    flt.advance_to(flt.end_s)
+    ref = flt.solution()
+    np.testing.assert_allclose(sol.t_s, np.arange(3) * 0.2, atol=1e-9)
+    np.testing.assert_array_equal(sol.cov, ref.cov)
+    np.testing.assert_array_equal(sol.accel_bias_mps2, ref.accel_bias_mps2)
+    np.testing.assert_array_equal(sol.gyro_bias_rps, ref.gyro_bias_rps)
+    assert [u.kind for u in sol.updates] == ["gnss", "vision"]  # in the order given (the log is by sequence)
+    assert not np.array_equal(sol.accel_bias_mps2[0], np.zeros(3))
+    default = run_filter(imu, [], init)
+    assert default.t_s.size == 6 and np.all(default.accel_bias_mps2 == 0.0)  # 10 Hz outputs, no bias
