@@ -385,6 +385,11 @@ def test_gnss_update_is_the_kalman_update_and_logs_its_nis() -> None:
     np.testing.assert_allclose(position_error(flt), dx[0:3], rtol=0, atol=1e-6)
     np.testing.assert_allclose(flt._x[3:6] - prior._x[3:6], dx[3:6], rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
+    # the attitude and bias parts of the correction are injected too (small, through the correlations)
+    assert np.abs(dx[6:9]).max() > 1e-9 and np.abs(dx[9:15]).max() > 1e-12
+    c_prior = prior._x[6:15].reshape(3, 3)
+    np.testing.assert_allclose(flt._x[6:15].reshape(3, 3), rotation_matrix(dx[6:9]) @ c_prior, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(flt._x[15:21] - prior._x[15:21], dx[9:15], rtol=1e-9, atol=1e-20)
 
 
 def test_gate_rejects_outliers_and_resets_after_the_configured_count() -> None:
@@ -406,8 +411,22 @@ def test_gate_rejects_outliers_and_resets_after_the_configured_count() -> None:
     assert [r.accepted for r in recs] == [False, False, True, False, False, True]
     assert all(r.nis > 11.345 for r, d in zip(recs, offsets, strict=True) if d == far)
     assert recs[2].nis < 11.345
-    # the reset took the fix: the estimate moved most of the 60 m
-    assert position_error(flt)[0] > 50.0
+    # the reset: the squared innovation added to the observed variances, then the ordinary update
+    twin = rest_filter(config=FilterConfig(gate_reset_count=3))
+    for t, d in zip(times[:-1], offsets[:-1], strict=True):
+        twin.add(truth_gnss(t, d))
+    twin.advance_to(0.6)
+    x = twin._x
+    y = ned_offset(x[0], x[1], x[2], *truth_gnss(0.6, far).value)
+    inflated = twin._p.copy()
+    inflated[[0, 1, 2], [0, 1, 2]] += y**2
+    h = np.zeros((3, 15))
+    h[:, 0:3] = np.eye(3)
+    dx, p_post, _ = kalman(inflated, h, truth_gnss(0.6, far).cov, y)
+    np.testing.assert_allclose(flt._p, p_post, rtol=1e-9, atol=1e-18)
+    assert recs[-1].nis == pytest.approx(float(y @ np.linalg.solve(twin._p[:3, :3] + np.diag([2.25, 2.25, 9.0]), y)))
+    assert position_error(flt)[0] == pytest.approx(ned_offset(LAT0, LON0, H0, *x[:3])[0] + dx[0], abs=1e-5)
+    assert position_error(flt)[0] > 50.0  # the estimate moved most of the 60 m
 
 
 def test_a_gated_fix_changes_nothing() -> None:
@@ -540,8 +559,9 @@ def test_estimate_between_epochs_extrapolates_the_position() -> None:
     np.testing.assert_allclose(est.pose.w_body_rps, w_b, rtol=0, atol=1e-12)
     np.testing.assert_allclose(est.pose.rpy_rad, RPY0, rtol=0, atol=1e-9)
     assert est.horizontal_sigma_m == pytest.approx(math.sqrt(np.linalg.eigvalsh(flt._p[0:2, 0:2])[-1]), rel=1e-15)
-    flt.advance_to(0.5)  # not past the next epoch
-    assert flt.estimate().pose.t_s == pytest.approx(0.2, abs=1e-12) or flt.time_s == pytest.approx(0.2)
+    flt.advance_to(0.5)  # past the record: the last epoch, the view at most one epoch further
+    assert flt.time_s == pytest.approx(0.2, abs=1e-12)
+    assert flt.estimate().pose.t_s == pytest.approx(0.22, abs=1e-12)
 
 
 def test_inverse_by_adjugate_equals_numpy() -> None:
