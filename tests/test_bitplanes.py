@@ -170,3 +170,10 @@ def test_constant_tables_compile_to_no_steps(value: int) -> None:
     program = compile_truth_table(np.full(N_PATTERNS, value, np.uint8))
     assert (program.steps, program.result, program.constant) == ((), None, value)
     assert (program.slots, program.n_slots, program.n_operations) == ((), 0, 0)
+
+
+def test_packed_path_returns_uint8_for_every_size() -> None:
+    table = TABLES["random-0"]
+    for shape in ((2, 70), (70, 2), (5, 64), (5, 65)):
+        out = apply_truth_table_packed(np.ones(shape, np.uint8), table)
+        assert out.dtype == np.uint8 and out.shape == shape
