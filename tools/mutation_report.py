@@ -229,11 +229,12 @@ def write_report(rows: list[tuple[Module, dict[str, str], float | None]], plante
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--only", nargs="*", help="module names (default: all)")
+    parser.add_argument("--only", nargs="*", choices=[m.name for m in MODULES], help="modules, in this order")
     parser.add_argument("--jobs", type=int, default=2, help="mutants run in parallel")
     parser.add_argument("--report-only", action="store_true", help="write the report from the verdicts kept")
     args = parser.parse_args()
-    chosen = [m for m in MODULES if not args.only or m.name in args.only]
+    by_name = {m.name: m for m in MODULES}
+    chosen = [by_name[name] for name in args.only] if args.only else list(MODULES)  # in the order given
     times: dict[str, float] = json.loads((WORK / "times.json").read_text()) if (WORK / "times.json").exists() else {}
     for module in chosen if not args.report_only else []:
         times[module.name] = run_module(module, args.jobs)
