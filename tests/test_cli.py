@@ -46,13 +46,16 @@ def test_sigterm_ends_a_run_with_130_and_leaves_nothing(tmp_path: Path) -> None:
     scenario.write_text(SHORT.format(seed=5))
     results = tmp_path / "runs"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "harness.cli", "run", str(scenario), "--results", str(results), "--quiet"],
+        [sys.executable, "-m", "harness.cli", "run", str(scenario), "--results", str(results)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         cwd=REPO,
     )
-    time.sleep(4.0)  # inside the flight or the camera stage
+    assert proc.stderr is not None
+    first = proc.stderr.readline()  # "scenario short (hash ...)": the handlers are installed, the run begins
+    assert first.startswith("scenario short"), first
+    time.sleep(1.0)  # inside the tile, flight or camera stage
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
