@@ -166,11 +166,9 @@ def test_dop_counts_satellites_per_epoch_of_a_batch() -> None:
     az = np.radians(np.tile([0.0, 90.0, 180.0, 270.0, 45.0], (2, 1)))
     el = np.radians(np.tile([20.0, 35.0, 50.0, 25.0, 80.0], (2, 1)))
     used = np.array([[True, True, True, True, False], [True, True, True, False, False]])  # 4 and 3 satellites
-    d = dop(az, el, used)
-    pdop, gdop = d.pdop, d.gdop
-    assert pdop.shape == gdop.shape == (2,) and math.isfinite(pdop[0]) and math.isnan(pdop[1])
+    pdop = dop(az, el, used).pdop
+    assert pdop.shape == (2,) and math.isfinite(pdop[0]) and math.isnan(pdop[1])
     assert pdop[0] == pytest.approx(_dop_reference(az[0, :4], el[0, :4])[1], rel=1e-12)
-    assert gdop[0] == pytest.approx(_dop_reference(az[0, :4], el[0, :4])[0], rel=1e-12) and math.isnan(gdop[1])
 
 
 def test_yuma_integer_fields_are_ints_and_unknown_labels_are_skipped() -> None:

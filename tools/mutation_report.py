@@ -41,7 +41,11 @@ class Module:
 
 
 MODULES = (
-    Module("almanac", "harness/sensors/gnss/almanac.py", ("test_gnss_almanac.py", "test_gnss_geometry.py")),
+    Module(
+        "almanac",
+        "harness/sensors/gnss/almanac.py",
+        ("test_gnss_almanac.py", "test_gnss_geometry.py", "test_gnss_dop.py"),
+    ),
     Module("scintillation", "harness/sensors/gnss/scintillation.py", ("test_gnss_scintillation.py",)),
     Module("imu", "harness/sensors/imu.py", ("test_imu.py",)),
     Module("fixedpoint", "harness/vision/fixedpoint.py", ("test_fixedpoint_rounding.py", "test_hw_model_pkg.py")),
@@ -49,7 +53,7 @@ MODULES = (
     Module("preprocess", "harness/vision/preprocess.py", ("test_otsu_reference.py", "test_preprocess.py")),
     Module("windows", "harness/vision/windows.py", ("test_bitplanes.py",)),
     Module("bitplanes", "harness/vision/bitplanes.py", ("test_bitplanes.py",)),
-    Module("matching", "harness/vision/matching.py", ("test_matching.py",)),
+    Module("matching", "harness/vision/matching.py", ("test_matching.py", "test_matching_covariance.py")),
     Module("strapdown", "harness/fusion/strapdown.py", ("test_jacobians.py", "test_ekf_units.py")),
     Module("measurement", "harness/fusion/measurement.py", ("test_ekf_units.py",)),
     Module("ekf", "harness/fusion/ekf.py", ("test_jacobians.py", "test_ekf_units.py")),
