@@ -53,7 +53,11 @@ MODULES = (
     Module("preprocess", "harness/vision/preprocess.py", ("test_otsu_reference.py", "test_preprocess.py")),
     Module("windows", "harness/vision/windows.py", ("test_bitplanes.py",)),
     Module("bitplanes", "harness/vision/bitplanes.py", ("test_bitplanes.py",)),
-    Module("matching", "harness/vision/matching.py", ("test_matching.py", "test_matching_covariance.py")),
+    Module(
+        "matching",
+        "harness/vision/matching.py",
+        ("test_matching.py", "test_matching_covariance.py", "test_matching_window.py"),
+    ),
     Module("strapdown", "harness/fusion/strapdown.py", ("test_jacobians.py", "test_ekf_units.py")),
     Module("measurement", "harness/fusion/measurement.py", ("test_ekf_units.py",)),
     Module("ekf", "harness/fusion/ekf.py", ("test_jacobians.py", "test_ekf_units.py")),
