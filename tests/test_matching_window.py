@@ -61,3 +61,50 @@ def test_ncc_is_zero_where_the_map_is_constant() -> None:
     assert result.surface.dtype == np.float32 and np.isfinite(result.surface).all()
     assert np.all(result.surface[:, :20] == 0.0)  # positions whose patch is all zero
     assert np.any(result.surface[:, 30:] != 0.0)
+
+
+def test_a_featureless_frame_is_rejected_with_no_information() -> None:
+    """Fewer template edges than min_template_edges: the predicted position, zero scores, and the
+    covariance of a position uniform over the window's positions, diag(n_cols^2, n_rows^2) / 12."""
+    rng = np.random.default_rng(4)
+    map_edges = (rng.random((80, 90)) < 0.2).astype(np.uint8)
+    template = np.zeros((20, 30), np.uint8)
+    template[5, 3:12] = 1  # 9 edge pixels
+    window = SearchWindow(10, 5, 50, 60)  # 41 x 21 top-left positions (rows x cols)
+    result = match(map_edges, template, None, window, 31.5, 22.25, MatchConfig(min_template_edges=10))
+    assert (result.col, result.row, result.shift_px) == (31.5, 22.25, (0.0, 0.0))
+    assert (result.peak, result.peak_ratio, result.curvature, result.accepted) == (0.0, 1.0, (0.0, 0.0), False)
+    assert result.reason == "featureless frame (9 template edges < 10)"
+    assert result.surface.shape == (41, 21) and result.surface.dtype == np.float32 and not result.surface.any()
+    np.testing.assert_array_equal(result.covariance_px2, np.diag([21**2 / 12.0, 41**2 / 12.0]))
+    enough = match(map_edges, template, None, window, 31.5, 22.25, MatchConfig(min_template_edges=9))
+    assert "featureless" not in enough.reason and enough.surface.any()
+
+
+def test_a_peak_on_the_border_is_rejected_with_no_information() -> None:
+    rng = np.random.default_rng(5)
+    map_edges = (rng.random((100, 100)) < 0.2).astype(np.uint8)
+    template = map_edges[30:60, 40:70].copy()
+    window = SearchWindow(40, 30, 45, 40)  # the true position (40, 30) is the window's corner
+    result = match(map_edges, template, None, window, 45.0, 35.0, MatchConfig())
+    assert not result.accepted and "peak on the search border" in result.reason
+    assert (result.col, result.row) == (40.0, 30.0) and result.shift_px == (-5.0, -5.0)
+    assert all(math.isnan(c) for c in result.curvature)
+    assert result.surface.shape == (11, 16)
+    np.testing.assert_array_equal(result.covariance_px2, np.diag([16**2 / 12.0, 11**2 / 12.0]))
+
+
+@pytest.mark.parametrize("name", ["map_edges", "template_edges", "template_mask", "map_valid"])
+def test_each_image_is_checked_by_name(name: str) -> None:
+    images = {
+        "map_edges": np.zeros((40, 40), np.uint8),
+        "template_edges": np.zeros((10, 10), np.uint8),
+        "template_mask": np.ones((10, 10), np.uint8),
+        "map_valid": np.ones((40, 40), np.uint8),
+    }
+    images[name] = images[name].astype(bool)
+    with pytest.raises(ValueError, match=f"^{name} must be a 2-D uint8 array, got bool"):
+        match(
+            images["map_edges"], images["template_edges"], images["template_mask"], SearchWindow(0, 0, 40, 40),
+            0.0, 0.0, MatchConfig(), map_valid=images["map_valid"],
+        )  # fmt: skip
