@@ -8,6 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
+from harness.vision import matching
 from harness.vision.matching import MatchConfig, SearchWindow, match, search_window
 
 MESSAGE = r"need sigma_px >= 0, n_sigma > 0 and 0 <= min_margin_px <= max_margin_px; got "
@@ -108,3 +109,88 @@ def test_each_image_is_checked_by_name(name: str) -> None:
             images["map_edges"], images["template_edges"], images["template_mask"], SearchWindow(0, 0, 40, 40),
             0.0, 0.0, MatchConfig(), map_valid=images["map_valid"],
         )  # fmt: skip
+
+
+# --- the peak logic on designed surfaces (the score surface replaced) -----------------------------
+
+
+def designed(monkeypatch: pytest.MonkeyPatch, surface: np.ndarray, config: MatchConfig):
+    """match() on a 5 x 5 surface of our own (template 10 x 10 in a 14 x 14 window at (20, 30))."""
+    monkeypatch.setattr(matching, "_score_surface", lambda *args: surface.astype(np.float32))
+    map_edges = np.zeros((60, 60), np.uint8)
+    template = np.ones((10, 10), np.uint8)
+    return match(map_edges, template, None, SearchWindow(20, 30, 14, 14), 22.0, 32.0, config)
+
+
+def quadratic_peak(g: tuple[float, float], h: tuple[float, float, float], at: tuple[int, int] = (2, 2)) -> np.ndarray:
+    """A surface whose 3 x 3 neighbourhood of ``at`` (row, col) has central-difference gradient g (col,
+    row) and Hessian (h_cc, h_rr, h_cr), value 1 at ``at``; 0 elsewhere."""
+    (gc, gr), (hcc, hrr, hcr) = g, h
+    z = np.zeros((5, 5))
+    r, c = at
+    z[r, c] = 1.0
+    z[r, c + 1], z[r, c - 1] = 1.0 + gc + hcc / 2, 1.0 - gc + hcc / 2
+    z[r + 1, c], z[r - 1, c] = 1.0 + gr + hrr / 2, 1.0 - gr + hrr / 2
+    z[r + 1, c + 1] = z[r - 1, c - 1] = 0.05 + hcr  # below the centre for |hcr| < 0.95
+    z[r + 1, c - 1] = z[r - 1, c + 1] = 0.05 - hcr
+    return z
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_summit_between_half_and_one_pixel_away_is_clamped_to_half(
+    monkeypatch: pytest.MonkeyPatch, sign: float
+) -> None:
+    """Hessian [[-1, 0.9], [0.9, -1]] and gradient 0.08 (1, 1): the Newton step is 0.08 / (1 - 0.9) = 0.8 px
+    per axis, clamped to 0.5: the peak straddles two pixels, accepted."""
+    surface = quadratic_peak((0.08 * sign, 0.08 * sign), (-1.0, -1.0, 0.9 / 1.0))
+    r = designed(monkeypatch, surface, MatchConfig(matcher="ccorr", min_peak_ratio=1.01))
+    assert r.accepted, r.reason
+    assert (r.col, r.row) == pytest.approx((22.0 + 0.5 * sign, 32.0 + 0.5 * sign), abs=1e-6)
+
+
+def test_peaks_next_to_the_border_are_interior_and_on_it_are_not(monkeypatch: pytest.MonkeyPatch) -> None:
+    config = MatchConfig(matcher="ccorr", min_peak_ratio=1.01)
+    for at in ((1, 1), (3, 3), (1, 3), (3, 1)):
+        r = designed(monkeypatch, quadratic_peak((0.0, 0.0), (-1.0, -1.0, 0.0), at), config)
+        assert r.accepted, (at, r.reason)
+        assert (r.col, r.row) == pytest.approx((20.0 + at[1], 30.0 + at[0]), abs=1e-6)
+    for at in ((0, 2), (4, 2), (2, 0), (2, 4), (4, 4)):
+        z = np.zeros((5, 5))
+        z[at] = 1.0
+        r = designed(monkeypatch, z, config)
+        assert not r.accepted and "peak on the search border" in r.reason, at
+
+
+def test_peak_and_ratio_thresholds_are_inclusive(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A peak equal to min_peak passes, and a ratio equal to min_peak_ratio passes (values exact in
+    float32: 0.25, 1.0 / 0.5)."""
+    quarter = quadratic_peak((0.0, 0.0), (-1.0, -1.0, 0.0)) * 0.25
+    assert designed(monkeypatch, quarter, MatchConfig(matcher="ccorr", min_peak=0.25, min_peak_ratio=1.01)).accepted
+    two = quadratic_peak((0.0, 0.0), (-1.0, -1.0, 0.0))
+    two[4, 4] = 0.5  # a second local maximum beyond the exclusion radius
+    r = designed(monkeypatch, two, MatchConfig(matcher="ccorr", min_peak_ratio=2.0, exclusion_px=2))
+    assert r.peak_ratio == 2.0 and r.accepted, r.reason
+
+
+def test_windows_must_lie_inside_the_map_and_hold_the_template() -> None:
+    map_edges = np.zeros((40, 60), np.uint8)
+    template = np.ones((10, 12), np.uint8)
+    config = MatchConfig(min_template_edges=1)
+    assert match(map_edges, template, None, SearchWindow(0, 30, 12, 10), 0, 0, config).surface.shape == (1, 1)
+    for bad in (SearchWindow(0, 31, 12, 10), SearchWindow(49, 0, 12, 10), SearchWindow(0, 0, 12, 9),
+                SearchWindow(0, 0, 11, 10), SearchWindow(0, 0, 11, 9)):  # fmt: skip
+        with pytest.raises(ValueError, match="must lie inside the map"):
+            match(map_edges, template, None, bad, 0, 0, config)
+
+
+def test_surfaces_are_float32_with_or_without_a_map_mask() -> None:
+    rng = np.random.default_rng(12)
+    map_edges = (rng.random((60, 60)) < 0.2).astype(np.uint8)
+    template = map_edges[20:40, 15:35].copy()
+    valid = np.ones((60, 60), np.uint8)
+    valid[:, :10] = 0
+    for matcher in ("ccorr", "ncc"):
+        for map_valid in (None, valid):
+            r = match(map_edges, template, None, SearchWindow(5, 5, 50, 50), 15, 20, MatchConfig(matcher=matcher),
+                      map_valid=map_valid)  # fmt: skip
+            assert r.surface.dtype == np.float32 and np.isfinite(r.surface).all(), (matcher, map_valid is None)
