@@ -725,3 +725,53 @@ def test_run_filter_is_the_streaming_filter_run_to_the_end() -> None:
     assert not np.array_equal(sol.accel_bias_mps2[0], np.zeros(3))
     default = run_filter(imu, [], init)
     assert default.t_s.size == 6 and np.all(default.accel_bias_mps2 == 0.0)  # 10 Hz outputs, no bias
+
+
+# --------------------------------------------------------------------------- aimed at strapdown survivors
+
+
+def test_euler_angles_of_a_vertical_attitude_tolerate_rounding_past_one() -> None:
+    """At pitch +-90 deg the DCM's c20 = -+1 can come out one ulp beyond 1 in magnitude: clipped, the
+    pitch is exactly -+pi/2, not NaN."""
+    for c20, pitch in ((1.0 + 2e-16, -math.pi / 2), (-1.0 - 2e-16, math.pi / 2)):
+        c = np.zeros((3, 3))
+        c[2, 0] = c20
+        c[0, 2] = -c20
+        c[1, 1] = 1.0
+        assert rpy_from_dcm(c)[1] == pitch
+
+
+def test_ned_offset_broadcasts_each_argument() -> None:
+    """Any one argument an array: the output takes its shape (plus the NED axis)."""
+    lats = LAT0 + np.array([1e-5, 2e-5, 3e-5])
+    lons = LON0 + np.array([1e-5, 2e-5, 3e-5])
+    hs = H0 + np.array([1.0, 2.0, 3.0])
+    for args, column in (((lats, LON0, H0), 0), ((LAT0, lons, H0), 1), ((LAT0, LON0, hs), 2)):
+        out = ned_offset(LAT0, LON0, H0, *args)
+        assert out.shape == (3, 3)
+        assert np.all(out[:, column] != 0.0) and np.all(np.delete(out, column, axis=1) == 0.0)
+    # longitudes differing by 2 pi - 1e-6 are 1e-6 apart the short way
+    assert ned_offset(0.0, 3.0, 0.0, 0.0, 3.0 - 2 * math.pi + 1e-6, 0.0)[1] == pytest.approx(1e-6 * WGS84_A, rel=1e-6)
+
+
+def test_acceleration_with_the_frame_is_integrated_to_second_order() -> None:
+    """A specific force constant in NED (the body turning with the navigation frame, w_ib = w_ie + w_en):
+    v1 = v0 + (f + g - (2 w_ie + w_en) x v0) T to the mechanisation's second order in |w_in T| (1.6e-6
+    rad), |f| T (w_in T)^2 ~ 1e-13 m/s. The mid-epoch rotation of the increment, (w_in T / 2) x f T, is
+    ~1e-8 m/s in its smallest (transport-rate) components, above the 1e-11 m/s tolerance."""
+    g = normal_gravity(LAT0, H0)
+    v0 = np.array([50.0, 20.0, -1.0])
+    f_ned = np.array([2.0, -1.5, -g + 0.5])
+    c_nb = Rotation.from_euler("ZYX", RPY0[::-1]).as_matrix()
+    r_m, r_n = (float(r) + H0 for r in radii(LAT0))
+    w_ie = OMEGA_IE * np.array([math.cos(LAT0), 0.0, -math.sin(LAT0)])
+    w_en = np.array([v0[1] / r_n, -v0[0] / r_m, -v0[1] * math.tan(LAT0) / r_n])
+    inc = imu_increments(imu_record(c_nb.T @ f_ned, c_nb.T @ (w_ie + w_en), n=5), substeps=4)
+    x = np.zeros(X_SIZE)
+    x[0:3] = (LAT0, LON0, H0)
+    x[3:6] = v0
+    x[6:15] = c_nb.ravel()
+    propagate(x, inc.dcm[0], inc.dv[0], inc.dtheta[0], inc.period_s)
+    t = inc.period_s
+    expected = v0 + (f_ned + np.array([0.0, 0.0, g]) - np.cross(2.0 * w_ie + w_en, v0)) * t
+    np.testing.assert_allclose(x[3:6], expected, rtol=0, atol=1e-11)
