@@ -81,7 +81,7 @@ bench: $(STAMP) ghdl
 # the EKF, matching, bitplanes ~20 min each; the rest 1 to 15 min). Verdicts are kept in .cache/mutation/:
 # a stopped run goes on where it was, and a later run re-tests only what changed (an edited test file
 # re-tests every mutant its tests reach). rm -rf .cache/mutation for a fresh one.
-mutation: $(STAMP) ghdl
+mutation: $(STAMP)
 	nice -n 15 $(BIN)/python tools/mutation_report.py --jobs 2
 
 clean:
