@@ -775,3 +775,32 @@ def test_acceleration_with_the_frame_is_integrated_to_second_order() -> None:
     t = inc.period_s
     expected = v0 + (f_ned + np.array([0.0, 0.0, g]) - np.cross(2.0 * w_ie + w_en, v0)) * t
     np.testing.assert_allclose(x[3:6], expected, rtol=0, atol=1e-11)
+
+
+def test_zero_rotation_is_the_identity_without_nan() -> None:
+    np.testing.assert_array_equal(rotation_matrices(np.zeros((2, 3))), np.tile(np.eye(3), (2, 1, 1)))
+    np.testing.assert_array_equal(rotation_matrix(np.zeros(3)), np.eye(3))
+
+
+def test_increments_integrate_ramps_exactly_and_ignore_samples_past_the_last_epoch() -> None:
+    """Readings linear in time: the trapezoid is exact, so without rotation dv is the integral of f and
+    dtheta that of w over each epoch (round-off only: rtol 1e-12). 43 samples in epochs of 4 intervals:
+    10 epochs, samples 41 and 42 unused; with 1 interval per epoch, 42 epochs."""
+    n = 43
+    t = np.arange(n) / RATE_HZ
+    zero = np.zeros((n, 3))
+    ramp = np.column_stack([1.0 + 2.0 * t, -0.5 * t, 3.0 - t])
+    grade = get_grade("industrial")
+    force = ImuData(t, ramp, zero, zero, zero, np.zeros(3), np.zeros(3), np.eye(3), np.eye(3), grade, RATE_HZ)
+    rate = ImuData(t, zero, 1e-3 * ramp, zero, zero, np.zeros(3), np.zeros(3), np.eye(3), np.eye(3), grade, RATE_HZ)
+    inc_f, inc_w = imu_increments(force, 4), imu_increments(rate, 4)
+    assert inc_f.dv.shape == (10, 3) and inc_f.t_s.shape == (11,)
+    for j in range(10):
+        t0, t1 = inc_f.t_s[j], inc_f.t_s[j + 1]
+        integral = np.array(
+            [(t1 - t0) + (t1**2 - t0**2), -0.25 * (t1**2 - t0**2), 3.0 * (t1 - t0) - 0.5 * (t1**2 - t0**2)]
+        )
+        np.testing.assert_allclose(inc_f.dv[j], integral, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(inc_w.dtheta[j], 1e-3 * integral, rtol=1e-12, atol=1e-18)
+    single = imu_increments(force, 1)
+    assert single.dv.shape == (42, 3) and single.t_s.shape == (43,) and single.period_s == 1.0 / RATE_HZ
