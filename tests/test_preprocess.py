@@ -110,3 +110,12 @@ def test_binarise_paths_agree_and_threshold_strictly_above_the_level() -> None:
     np.testing.assert_array_equal(binarise(gray, mask), (gray > brute_force_otsu(gray[:, :20])).astype(np.uint8))
     local = binarise(gray, mask, block_px=8)
     np.testing.assert_array_equal(local, (gray > local_otsu_levels(gray, 8, mask)).astype(np.uint8))
+
+
+def test_every_binarise_path_gives_uint8_and_a_one_row_image_has_levels() -> None:
+    gray = textured(np.random.default_rng(6), (24, 30))
+    mask = np.ones(gray.shape, np.uint8)
+    for out in (binarise(gray), binarise(gray, mask), binarise(gray, block_px=8), binarise(gray, mask, 8)):
+        assert out.dtype == np.uint8 and out.shape == gray.shape
+    row = gray[:1]  # one centre along the rows
+    np.testing.assert_allclose(local_otsu_levels(row, 8), reference_levels(row, 8), rtol=0, atol=LEVEL_ATOL)
