@@ -197,7 +197,6 @@ def vision_measurement(
     rpy_used_rad: np.ndarray,
     registration_sigma_m: float,
     matcher_tau_s: float,
-    min_separation_m: float = 0.0,
 ) -> Measurement:
     """An accepted fix as a 2-D position measurement: (lat, lon) rad, covariance (north, east) m^2.
 
@@ -207,9 +206,7 @@ def vision_measurement(
     map's registration error (``registration_sigma_m`` per axis) is the same for every fix over the
     map: two more terms, which GNSS calibrates while it is available. The filter keeps every term as a
     state, so consecutive fixes are not taken as independent. The measurement also carries the
-    camera's rays (body axes) and the attitude the fix was computed with, for the attitude Jacobian,
-    and ``min_separation_m`` (half the footprint): how far on the ground a fix must lie from the last
-    one to count as an independent view in the filter's re-acquisition chain.
+    camera's rays (body axes) and the attitude the fix was computed with, for the attitude Jacobian.
     """
     north_east = fix.covariance_m2[::-1, ::-1]
     chol = np.asarray(np.linalg.cholesky((1.0 - MATCHER_WHITE_FRACTION) * north_east), dtype=np.float64)
@@ -228,12 +225,7 @@ def vision_measurement(
         "vision",
         np.array([fix.lat_rad, fix.lon_rad]),
         MATCHER_WHITE_FRACTION * north_east,
-        {
-            "frame": fix.index,
-            "rays_body": rays_body,
-            "c_nb_used": rotation_body_to_ned(rpy_used_rad),
-            "min_separation_m": min_separation_m,
-        },
+        {"frame": fix.index, "rays_body": rays_body, "c_nb_used": rotation_body_to_ned(rpy_used_rad)},
         errors=tuple(errors),
     )
 
@@ -323,7 +315,7 @@ def run_vision(
                 min_separation_m=0.5 * footprint if capture else 0.0,
             )
             if corroborated:
-                flt.add(vision_measurement(fix, age, rays, estimate.pose.rpy_rad, registration, tau, 0.5 * footprint))
+                flt.add(vision_measurement(fix, age, rays, estimate.pose.rpy_rad, registration, tau))
                 pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)
             else:
                 pending[fix.index] = FixDecision(fix.index, "corroboration", False, why, estimate.pose)

@@ -243,16 +243,12 @@ def shifted(m: Measurement, north_m: float, east_m: float) -> Measurement:
     return replace(m, value=np.array([lat, lon]))
 
 
-def vision_reasons(
-    truth: Trajectory, offsets: Sequence[tuple[float, float]], t0: float = 80.0, min_separation_m: float = 0.0
-) -> list[str]:
-    """INS + baro + 2 Hz vision (5 m); the fixes from ``t0`` on moved by ``offsets`` in turn (then clean),
-    each asking ``min_separation_m`` of ground between the links of a re-acquisition chain."""
+def vision_reasons(truth: Trajectory, offsets: Sequence[tuple[float, float]], t0: float = 80.0) -> list[str]:
+    """INS + baro + 2 Hz vision (5 m); the fixes from ``t0`` on moved by ``offsets`` in turn (then clean)."""
     fixes = vision(truth, 10, 0.0)
     first = next(i for i, m in enumerate(fixes) if m.t_capture_s >= t0)
     for j, (dn, de) in enumerate(offsets):
-        moved = shifted(fixes[first + j], dn, de)
-        fixes[first + j] = replace(moved, extra={**moved.extra, "min_separation_m": min_separation_m})
+        fixes[first + j] = shifted(fixes[first + j], dn, de)
     sol = run_filter(
         ins(truth, "industrial", 10), [*baro_measurements(simulate_baro(truth, seed=10)), *fixes], truth.at(0.0)
     )
@@ -266,18 +262,6 @@ def test_vision_reacquires_only_after_three_mutually_consistent_rejected_fixes(t
     a, b = (60.0, 0.0), (0.0, 60.0)
     assert vision_reasons(truth, [a] * 6) == ["gated", "gated", "reacquired", "accepted", "accepted", "accepted"]
     assert vision_reasons(truth, [a, a] + [b] * 5) == ["gated"] * 4 + ["reacquired", "accepted", "accepted"]
-
-
-def test_a_reacquisition_chain_needs_independent_views(truth: Trajectory) -> None:
-    """The same persistent 60 m offset, but each link must lie min_separation_m from the last on the
-    ground. At 45 m/s and 2 Hz consecutive fixes are 22.5 m apart (+- 7 m of fix noise): with 40 m at
-    most every second fix is a link, so the re-acquisition comes at the fifth fix or later (without the
-    rule: the third); with 10 km (a footprint never flown out of) it never comes."""
-    a = (60.0, 0.0)
-    reasons = vision_reasons(truth, [a] * 9, min_separation_m=40.0)
-    k = reasons.index("reacquired")
-    assert 4 <= k <= 6 and reasons[:k] == ["gated"] * k and set(reasons[k + 1 :]) == {"accepted"}
-    assert vision_reasons(truth, [a] * 12, min_separation_m=10_000.0) == ["gated"] * 12
 
 
 def test_inconsistent_wrong_vision_fixes_never_capture_the_filter(truth: Trajectory) -> None:

@@ -54,10 +54,7 @@ mutually consistent, ``(y_i - y_j)^T (S_i + S_j)^-1 (y_i - y_j) <= chi2_2(p)`` (
 ``vision_consistency_probability``, 9.210 at 99 %; y the innovation, S its covariance); an
 inconsistent fix restarts the chain from itself, an accepted one ends it. The fix that completes a
 chain of ``vision_reacquire_count`` (3) is applied with the horizontal variances inflated by its
-squared innovation ("reacquired"). A chain link must be an independent view: a fix that carries
-``extra["min_separation_m"]`` (half its footprint) joins the chain only that far on the ground from
-the chain's last fix, since frames of the same ground repeat the same wrong peak and would agree
-with each other (a consistent fix closer than that leaves the chain as it is).
+squared innovation ("reacquired").
 
 Latency (``latency_mode``): ``"replay"`` (default) keeps the last ``replay_window_s`` of epochs
 (:mod:`.replay`); a measurement arriving after its capture epoch rolls the filter back there,
@@ -309,8 +306,8 @@ class _Book(NamedTuple):
     detected_s: float  # ... first flagged
     errors: ErrorStates  # the measurement error states after the 15 navigation states
     vision_chain: tuple[
-        tuple[FloatArray, FloatArray, FloatArray], ...
-    ]  # (innovation, its covariance, the fix (lat, lon) rad) of consecutive rejected fixes
+        tuple[FloatArray, FloatArray], ...
+    ]  # (innovation, its covariance) of consecutive rejected fixes
 
 
 _EMPTY_WINDOWS: tuple[tuple[tuple[int, FloatArray], ...], ...] = ((), ())
@@ -638,7 +635,7 @@ class StreamingFilter:
         elif nis <= gate:
             reason, count, chain = "accepted", 0, ()
         elif kind == "vision":
-            chain = self._extend_chain(chain, y, s, m.value, float(m.extra.get("min_separation_m", 0.0)))
+            chain = self._extend_chain(chain, y, s)
             reason = "gated"
             if len(chain) >= self.config.vision_reacquire_count:
                 reason, chain = "reacquired", ()
@@ -664,25 +661,16 @@ class StreamingFilter:
         )
 
     def _extend_chain(
-        self,
-        chain: tuple[tuple[FloatArray, FloatArray, FloatArray], ...],
-        y: FloatArray,
-        s: FloatArray,
-        z: FloatArray,
-        min_separation_m: float,
-    ) -> tuple[tuple[FloatArray, FloatArray, FloatArray], ...]:
-        """The chain of rejected vision fixes with (y, s, z) added, or restarted from it when it disagrees
-        with the last one (``(y - y_last)^T (s + s_last)^-1 (y - y_last)`` above the consistency bound),
-        or unchanged when it agrees but lies closer than ``min_separation_m`` (m) to the last one."""
+        self, chain: tuple[tuple[FloatArray, FloatArray], ...], y: FloatArray, s: FloatArray
+    ) -> tuple[tuple[FloatArray, FloatArray], ...]:
+        """The chain of rejected vision fixes with (y, s) added, or restarted from it when it disagrees
+        with the last one: ``(y - y_last)^T (s + s_last)^-1 (y - y_last)`` above the consistency bound."""
         if chain:
-            y_last, s_last, z_last = chain[-1]
+            y_last, s_last = chain[-1]
             d = y - y_last
             if float(d @ _inv(s + s_last) @ d) <= self._vision_consistency:
-                north, east, _ = ned_offset(z[0], z[1], 0.0, z_last[0], z_last[1], 0.0)
-                if math.hypot(north, east) < min_separation_m:
-                    return chain
-                return (*chain, (y, s, z))
-        return ((y, s, z),)
+                return (*chain, (y, s))
+        return ((y, s),)
 
     def _monitor(self, book: _Book, i: int, y: FloatArray, hph: FloatArray, r: FloatArray) -> _Book:
         """One step of the spoofing monitor for GNSS kind ``i`` (see the module doc)."""
