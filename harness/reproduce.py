@@ -55,7 +55,9 @@ ACCURACY_SCENARIOS = (
     "cross-date-ucayali",
 )
 HARDWARE_SCENARIO = "default"
-CANONICAL_SWEEPS = ("default-seeds", "outage-imu")
+# The shipped grid sweep outage-imu (6 cells x 3 seeds, about 40 CPU-minutes) is not here yet: its page
+# has not been generated and committed; `harness sweep outage-imu` runs it.
+CANONICAL_SWEEPS = ("default-seeds",)
 
 
 def _scenario_pages(scenarios: Path, results: Path, names: Sequence[str], progress: Progress | None) -> list[Path]:
