@@ -77,8 +77,9 @@ bench: $(STAMP) ghdl
 
 # Mutation testing of the core model modules (mutmut, tools/mutation_report.py): each module is mutated
 # alone and each mutant runs only that module's tests that reach it; writes results/mutation.md.
-# A fresh run takes about 3 hours on this project's two-core machine, niced (longest: scintillation ~1 h,
-# the EKF, matching, bitplanes ~20 min each; the rest 1 to 15 min). Verdicts are kept in .cache/mutation/:
+# A fresh run takes about 4 hours on this project's two-core machine, niced and shared (the EKF, 1470
+# mutants, and scintillation about an hour each; bitplanes, IMU, matching, strapdown 10 to 20 min; the
+# rest 2 to 6 min). Verdicts are kept in .cache/mutation/:
 # a stopped run goes on where it was, and a later run re-tests only what changed (an edited test file
 # re-tests every mutant its tests reach). rm -rf .cache/mutation for a fresh one.
 mutation: $(STAMP)
