@@ -317,6 +317,14 @@ class PipelinesConfig(_Strict):
         "(relative to this file); default: the shipped model",
     )
 
+    capture_peak_ratio: float = Field(
+        1.0,
+        ge=1.0,
+        description="best / second-best correlation peak a visual fix needs while the filter's 99 % gate is "
+        "wider than the matcher's exclusion radius, so that the filter cannot judge the peak itself "
+        "(1: no demand beyond the matcher's own 1.2)",
+    )
+
     _check_model = field_validator("svr_model")(_existing_file)
 
     def entries(self) -> list[tuple[str, Literal["ccorr", "ncc"]]]:
