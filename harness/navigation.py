@@ -279,7 +279,6 @@ def run_vision(
     registration = registration_sigma_m(scenario.map, pipeline.tile)
     grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
-    distinct = scenario.pipelines.capture_peak_ratio
     every = scenario.output.rerun_every
     arrivals = core_schedule(np.array([f.t_s for f in frames]), latency_s, scenario.timing.busy_core)
     for i, frame in enumerate(frames):
@@ -314,12 +313,9 @@ def run_vision(
                 1.0 - MATCHER_WHITE_FRACTION,
                 tau,
                 min_separation_m=0.5 * footprint if capture else 0.0,
+                peak_ratio=fix.peak_ratio,
+                min_peak_ratio=scenario.pipelines.capture_peak_ratio if capture else 1.0,
             )
-            if corroborated and capture and fix.peak_ratio < distinct:
-                corroborated, why = False, (
-                    f"peak not distinct enough for a filter that cannot judge it (peak ratio "
-                    f"{fix.peak_ratio:.3g} < {distinct:g})"
-                )
             if corroborated:
                 flt.add(vision_measurement(fix, age, rays, estimate.pose.rpy_rad, registration, tau))
                 pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)

@@ -154,3 +154,25 @@ def test_matcher_errors_stay_correlated_while_hovering() -> None:
         assert tau == pytest.approx(6.0 / (2.0 * HOVER_SPEED_MPS))
         assert math.exp(-1.0 / tau) > 0.8
     assert matcher_correlation_s(6.0, 3.0) == pytest.approx(1.0)
+
+
+def test_a_consistent_fix_whose_peak_does_not_stand_out_is_refused_but_still_corroborates() -> None:
+    """Asked for a peak ratio of 1.5: an independent, consistent fix with ratio 1.3 is refused, naming
+    the ratio; it is held, so a later consistent fix with ratio 2 is corroborated by it (the first fix
+    has left the 15 s window by then); not asked, the ratio-1.3 fix passes."""
+    slow = np.array([1.0, 0.0])
+
+    def flown(asked: float) -> tuple[FixCorroborator, tuple[bool, str]]:
+        c = FixCorroborator(CorroborationConfig(window_s=5.0, capture_window_s=15.0, accel_sigma_mps2=0.0))
+        c.check(0.0, np.zeros(2), R, slow, P_V)
+        for t in np.arange(0.5, 12.0, 0.5):
+            c.observe(float(t), slow)
+        return c, c.check(12.0, np.array([12.0, 0.0]), R, slow, P_V, 0.0, 1.0, 10.0, 1.3, asked)
+
+    c, (ok, why) = flown(1.5)
+    assert not ok and why.startswith("peak not distinct enough") and "1.3 < 1.5" in why
+    for t in np.arange(12.5, 22.5, 0.5):
+        c.observe(float(t), slow)
+    assert c.check(22.5, np.array([22.5, 0.0]), R, slow, P_V, 0.0, 1.0, 10.0, 2.0, 1.5) == (True, "")
+    _, (ok, why) = flown(1.0)
+    assert ok, why

@@ -31,7 +31,11 @@ from the prediction. But when its 99 % gate is wider than the matcher's exclusio
 peak that beat every competitor of the search window also passes the gate, and its small
 covariance captures the filter. The caller then asks for ``min_separation_m`` (half a footprint):
 only a held fix at least that far from the new one on the ground, that is a view of mostly other
-ground, may corroborate it, looked for over the last ``capture_window_s``.
+ground, may corroborate it, looked for over the last ``capture_window_s``. It may also ask the fix's
+own peak to stand out (``min_peak_ratio``, the scenario's ``pipelines.capture_peak_ratio``), since no
+one else can judge it: over the matcher-accepted fixes of the real cross-date scenarios (3,232 fixes,
+every pipeline, session 6), the share more than 3 grid px off was 23 % at peak ratios 1.2-1.3, 16 %
+at 1.3-1.5, 3.8 % at 1.5-2, 1.2 % at 2-3 and 0.6 % above 3.
 
 *Integrity figures* of a navigation run against the truth (:func:`protection_levels_m`): the 99 %
 horizontal protection level ``HPL = 3.035 sqrt(lambda_max(P_h))`` (3.035 = sqrt(chi2_2(0.99))); an
@@ -176,6 +180,8 @@ class FixCorroborator:
         correlated_fraction: float = 0.0,
         correlation_s: float = 1.0,
         min_separation_m: float = 0.0,
+        peak_ratio: float = math.inf,
+        min_peak_ratio: float = 1.0,
     ) -> tuple[bool, str]:
         """Test a fix (capture time, north/east position in m relative to any fixed origin, its
         covariance, the filter's horizontal velocity and its covariance at that time) against the
@@ -186,7 +192,10 @@ class FixCorroborator:
         ``correlation_s`` shared by neighbouring frames (they see mostly the same ground): it cancels
         in the difference of two fixes by ``exp(-dt / correlation_s)``, so the gate is that much
         tighter than for independent fixes. ``min_separation_m`` > 0 asks for an independent view: only
-        held fixes at least that far away (m) from this one, within ``capture_window_s``, count."""
+        held fixes at least that far away (m) from this one, within ``capture_window_s``, count.
+        ``min_peak_ratio`` asks the fix's own ``peak_ratio`` (best / second-best correlation peak) to
+        be at least that before a consistent fix may pass; the fix is held either way, so it can
+        still corroborate a later one."""
         if t_s != self._t_s:
             self.observe(t_s, v_ne_mps)
         independent = min_separation_m > 0.0
@@ -210,6 +219,11 @@ class FixCorroborator:
             _Held(t_s, z_ne_m.copy(), cov_ne_m2.copy(), chol, v_cov_m2ps2.copy(), self._travel_ne_m, self._allowance_m)
         )
         if best <= self._gate:
+            if peak_ratio < min_peak_ratio:
+                return False, (
+                    f"peak not distinct enough for a filter that cannot judge it (peak ratio {peak_ratio:.3g} < "
+                    f"{min_peak_ratio:g})"
+                )
             return True, ""
         if math.isinf(best):
             if independent:
