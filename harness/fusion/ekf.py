@@ -257,8 +257,8 @@ class NavSolution:
     """The filter's real-time output at ``t_s`` (K,): geodetic position, NED velocity, roll/pitch/yaw,
     bias estimates (body axes), covariance ``cov`` (K, 15, 15) of the 15 navigation error states
     (order as in the module doc; the measurement error states are left out); ``updates``: one
-    record per measurement, in arrival order; ``spoof_detected_s``: state time the spoofing
-    monitor first flagged GNSS (NaN if never)."""
+    record per measurement, in the order the measurements were added; ``spoof_detected_s``: state
+    time the spoofing monitor first flagged GNSS (NaN if never)."""
 
     t_s: FloatArray
     lat_rad: FloatArray
