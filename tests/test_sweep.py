@@ -18,7 +18,7 @@ import pytest
 
 from harness.sweep import SweepError, load_sweep
 from harness.sweep.runner import DONE_MARKER
-from harness.sweep.stats import MIN_VERDICT_SEEDS, RESAMPLES, bootstrap, paired_differences
+from harness.sweep.stats import MIN_VERDICT_SEEDS, RESAMPLES, bootstrap, outage_ends, paired_differences
 
 SHORT = """
 name = "short"
@@ -120,7 +120,9 @@ def reference(folder: Path, env: dict[str, str]) -> Path:
 
 
 def _same_result(out: Path, reference: Path) -> None:
-    assert (out / "sweep.md").read_text() == (reference / "sweep.md").read_text()
+    page = (out / "sweep.md").read_text()
+    assert page == (reference / "sweep.md").read_text()
+    assert page.count("Error at the end of the outage, against INS + GNSS") == 2  # one per cell
     pd.testing.assert_frame_equal(pd.read_parquet(out / "sweep.parquet"), pd.read_parquet(reference / "sweep.parquet"))
     runs = sorted(p.name for p in (out / "runs").iterdir())
     assert len(runs) == RUNS and all(not name.startswith(".") for name in runs), runs  # no duplicate, no staging
@@ -210,6 +212,29 @@ def test_bootstrap_is_seeded_and_paired_verdicts_need_the_interval() -> None:
     assert paired.loc[("a", "c"), "verdict"] == "no difference shown"
     few = paired_differences(pd.DataFrame([r for r in rows if r["seed"] < 3]))
     assert few["verdict"].str.startswith("too few seeds").all()
+
+
+def test_outage_ends_count_the_seeds_a_pipeline_ends_worse_than_ins_gnss() -> None:
+    """Four seeds: "v" ends the outage at 10, 50, 30, 70 m against INS + GNSS at 40 m each, so it is
+    worse on 2 of 4, median 40 m; its used fixes pool to 3 wrong of 20. A seed where v has no end (NaN)
+    is not counted; INS only is no contender; a sweep without an outage gives no rows."""
+    rows = []
+    for seed, end in enumerate([10.0, 50.0, 30.0, 70.0, np.nan]):
+        for pipeline, value, used, wrong in (("INS only", 99.0, 0, 0), ("INS + GNSS", 40.0, 0, 0), ("v", end, 5, seed)):
+            for phase in ("all", "outage"):
+                rows.append(
+                    {"cell": 0, "seed": seed, "pipeline": pipeline, "phase": phase, "used": used, "used_wrong": wrong}
+                    | {"end_m": value if phase == "outage" else np.nan}
+                )
+    frame = pd.DataFrame(rows)
+    frame.loc[(frame["seed"] == 4), ["used", "used_wrong"]] = 0
+    ends = outage_ends(frame)
+    assert list(ends["pipeline"]) == ["v"]
+    row = ends.iloc[0]
+    assert (row.seeds, row.worse_seeds, row.median_m, row.reference_m) == (4, 2, 40.0, 40.0)
+    assert row.low_m <= row.median_m <= row.high_m
+    assert row.wrong_fraction == pytest.approx((0 + 1 + 2 + 3) / 20)
+    assert outage_ends(frame[frame["phase"] == "all"]).empty
 
 
 # --- running on Dask ------------------------------------------------------------------------------

@@ -13,7 +13,7 @@ from harness import __version__
 from harness.eval.tables import Table
 from harness.io.results import versions_note
 from harness.sweep.spec import SweepRun, SweepSpec
-from harness.sweep.stats import BOOTSTRAP_SEED, CONFIDENCE, MIN_VERDICT_SEEDS, RESAMPLES
+from harness.sweep.stats import BOOTSTRAP_SEED, CONFIDENCE, MIN_VERDICT_SEEDS, REFERENCE, RESAMPLES
 
 __all__ = ["sweep_markdown"]
 
@@ -95,6 +95,17 @@ def _paired_table(rows: pd.DataFrame) -> Table:
     return Table.build(columns, body)
 
 
+def _ends_table(rows: pd.DataFrame) -> Table:
+    columns = ["pipeline", "seeds", "median (m)", "median 95 % CI", f"{REFERENCE} median (m)"]
+    columns += [f"ended worse than {REFERENCE}", "used fixes >3 px off (%)"]
+    body = [
+        [r.pipeline, r.seeds, _m(r.median_m), _ci(r.low_m, r.high_m), _m(r.reference_m)]
+        + [f"{r.worse_seeds} of {r.seeds}", _pct(r.wrong_fraction)]
+        for r in rows.itertuples()
+    ]
+    return Table.build(columns, body)
+
+
 def _failures_table(failures: Sequence[tuple[SweepRun, str]], spec: SweepSpec) -> Table:
     rows = [
         [run.index, spec.cell_label(run.cell), run.seed, run.scenario.content_hash(), error.splitlines()[0]]
@@ -107,10 +118,12 @@ def sweep_markdown(
     spec: SweepSpec,
     summary: pd.DataFrame,
     paired: pd.DataFrame,
+    ends: pd.DataFrame,
     failures: Sequence[tuple[SweepRun, str]],
     plots: Sequence[tuple[str, str]],
 ) -> str:
-    """The sweep's page: header, then per cell one table per phase and the paired comparisons, the
+    """The sweep's page: header, then per cell one table per phase, the outage ends against
+    INS + GNSS (``ends``, :func:`~harness.sweep.stats.outage_ends`) and the paired comparisons, the
     failed runs, and the ``plots`` (caption, relative link)."""
     parts = [_header(spec, len(spec.runs) - len(failures), len(failures))]
     for cell in dict.fromkeys(summary["cell"]) if len(summary) else ():
@@ -122,6 +135,14 @@ def sweep_markdown(
             title = "whole flight" if phase == "all" else f"{phase} phase"
             table = _phase_table(here[here["phase"] == phase], with_fixes=phase == "all")
             parts.append(f"### {prefix}RMS horizontal error, {title}\n\n{table.to_markdown()}")
+        cell_ends = ends[ends["cell"] == cell] if len(ends) else ends
+        if len(cell_ends):
+            parts.append(
+                f"### {prefix}Error at the end of the outage, against {REFERENCE}\n\n"
+                f"Per seed, the pipeline's horizontal error when GNSS returns, against {REFERENCE} without "
+                "vision on the same flight and sensor noise; wrong fixes pooled over the seeds' used fixes.\n\n"
+                f"{_ends_table(cell_ends).to_markdown()}"
+            )
         pairs = paired[paired["cell"] == cell] if len(paired) else paired
         if len(pairs):
             phase = pairs["phase"].iloc[0]

@@ -21,7 +21,7 @@ from harness.sweep.plots import plot_axis, plot_box, plot_error_cdf
 from harness.sweep.report import sweep_markdown
 from harness.sweep.runner import RunOutcome, SweepProgress, run_all
 from harness.sweep.spec import SweepRun, SweepSpec
-from harness.sweep.stats import comparison_phase, paired_differences, summary_frame, sweep_frame
+from harness.sweep.stats import comparison_phase, outage_ends, paired_differences, summary_frame, sweep_frame
 
 __all__ = ["SweepResult", "run_sweep", "write_pages"]
 
@@ -36,6 +36,7 @@ class SweepResult:
     frame: pd.DataFrame  # sweep.parquet
     summary: pd.DataFrame  # per cell x pipeline x phase (harness.sweep.stats.summary_frame)
     paired: pd.DataFrame  # per cell x pair of pipelines (harness.sweep.stats.paired_differences)
+    ends: pd.DataFrame  # per cell x vision pipeline (harness.sweep.stats.outage_ends)
 
     @property
     def runs_root(self) -> Path:
@@ -84,7 +85,7 @@ def write_pages(result: SweepResult, page: Path, plot_dir: Path, prefix: str = "
         f"against {a}" for a in spec.axes
     ]
     links = [(c, os.path.relpath(p, page.parent)) for c, p in zip(captions, written, strict=False)]
-    write_text_atomic(page, sweep_markdown(spec, result.summary, result.paired, result.failures, links))
+    write_text_atomic(page, sweep_markdown(spec, result.summary, result.paired, result.ends, result.failures, links))
     return [page, *written]
 
 
@@ -110,7 +111,8 @@ def run_sweep(
     empty = frame.empty
     summary = pd.DataFrame() if empty else summary_frame(frame)
     paired = pd.DataFrame() if empty else paired_differences(frame)
-    result = SweepResult(spec, out, outcomes, frame, summary, paired)
+    ends = pd.DataFrame() if empty else outage_ends(frame)
+    result = SweepResult(spec, out, outcomes, frame, summary, paired, ends)
     _write_parquet_atomic(frame, out / "sweep.parquet")
     write_json_atomic(
         out / "failures.json",

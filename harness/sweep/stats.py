@@ -25,9 +25,11 @@ __all__ = [
     "BOOTSTRAP_SEED",
     "CONFIDENCE",
     "MIN_VERDICT_SEEDS",
+    "REFERENCE",
     "RESAMPLES",
     "bootstrap",
     "comparison_phase",
+    "outage_ends",
     "paired_differences",
     "summary_frame",
     "sweep_frame",
@@ -39,6 +41,7 @@ CONFIDENCE = 0.95
 MIN_VERDICT_SEEDS = 6  # with fewer, n seeds all of one sign give a sign-test p = 2^(1-n) above 0.05,
 # while the percentile bootstrap (too narrow at small n) would already exclude zero
 UNPAIRED = ("INS only",)  # runs left out of the paired comparisons (no contest)
+REFERENCE = "INS + GNSS"  # the run a vision pipeline must not end an outage worse than
 _RUN_FIGURES = (
     "fix_latency_s",
     "p50_m",
@@ -166,4 +169,39 @@ def paired_differences(frame: pd.DataFrame) -> pd.DataFrame:
                         "verdict": verdict,
                     }
                 )
+    return pd.DataFrame(rows)
+
+
+def outage_ends(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per cell and vision pipeline, over the seeds where it and :data:`REFERENCE` both ended the first
+    outage: ``seeds``; the median error at the outage's end (``median_m`` with ``low_m`` / ``high_m``)
+    and the reference's (``reference_m``); ``worse_seeds``, the seeds on which the pipeline ended it
+    further off than the reference; and over the seeds' used fixes, pooled, the share more than 3
+    grid px off (``wrong_fraction``). Empty when the runs have no outage or no reference run."""
+    ends = frame[(frame["phase"] == "outage") & frame["end_m"].notna()]
+    rows = []
+    for cell, group in ends.groupby("cell", sort=False):
+        by_seed = group.pivot(index="seed", columns="pipeline", values="end_m")
+        if REFERENCE not in by_seed:
+            continue
+        for pipeline in dict.fromkeys(group["pipeline"]):
+            if pipeline in (*UNPAIRED, REFERENCE):
+                continue
+            both = by_seed[[pipeline, REFERENCE]].dropna()
+            median, low, high = bootstrap(both[pipeline].to_numpy(), f"{cell}|{pipeline}|end")["median"]
+            fixes = group[group["pipeline"] == pipeline]
+            used = fixes["used"].sum()
+            rows.append(
+                {
+                    "cell": cell,
+                    "pipeline": pipeline,
+                    "seeds": len(both),
+                    "median_m": median,
+                    "low_m": low,
+                    "high_m": high,
+                    "reference_m": float(both[REFERENCE].median()) if len(both) else np.nan,
+                    "worse_seeds": int((both[pipeline] > both[REFERENCE]).sum()),
+                    "wrong_fraction": float(fixes["used_wrong"].sum() / used) if used > 0 else np.nan,
+                }
+            )
     return pd.DataFrame(rows)
