@@ -57,7 +57,16 @@ ACCURACY_SCENARIOS = (
 HARDWARE_SCENARIO = "default"
 # The shipped grid sweep outage-imu (6 cells x 3 seeds, about 40 CPU-minutes) is not here yet: its page
 # has not been generated and committed; `harness sweep outage-imu` runs it.
-CANONICAL_SWEEPS = ("default-seeds",)
+# The integrity goal on real imagery is read over seeds: one seed's end-of-outage error hangs on
+# whether one early fix was accepted (about 40 runs of 1 to 2 CPU-minutes).
+CANONICAL_SWEEPS = (
+    "default-seeds",
+    "cross-date-brandenburg-seeds",
+    "cross-date-idaho-seeds",
+    "cross-date-alaska-seeds",
+    "cross-date-ucayali-seeds",
+    "replay-canberra-seeds",
+)
 
 
 def _scenario_pages(scenarios: Path, results: Path, names: Sequence[str], progress: Progress | None) -> list[Path]:
