@@ -507,6 +507,28 @@ def test_vision_fixes_reacquire_only_through_a_consistent_chain() -> None:
     assert flt._book.vision_chain == ()
 
 
+def test_with_gnss_in_use_a_chain_reacquires_only_once_it_has_drifted() -> None:
+    """GNSS at the truth every 0.2 s: a chain of fixes all 60 m north (a biased view) never re-acquires,
+    however long; a chain drifting 4 m per fix (a drag-off seen against GNSS) re-acquires once its first
+    and last innovations disagree at 9.21 (S ~ 2 x 29 m^2: about 23 m apart, the seventh fix); with GNSS
+    last accepted more than gnss_in_use_s before, the biased chain re-acquires on its third fix."""
+
+    def reasons(offsets: list[float], gnss_until_s: float) -> list[str]:
+        flt = rest_filter(3.2, FilterConfig(vision_reacquire_count=3, gnss_in_use_s=1.0))
+        for k in range(1, 16):
+            if 0.2 * k <= gnss_until_s:
+                flt.add(truth_gnss(0.2 * k))
+        for i, north in enumerate(offsets):
+            flt.add(truth_vision(0.3 + 0.2 * i, (north, 0.0)))
+        flt.advance_to(3.0)
+        return [r.reason for r in flt.solution().updates if r.kind == "vision"]
+
+    assert reasons([60.0] * 10, gnss_until_s=3.0) == ["gated"] * 10
+    drifting = reasons([60.0 + 4.0 * i for i in range(10)], gnss_until_s=3.0)
+    assert drifting[:6] == ["gated"] * 6 and drifting[6] == "reacquired", drifting
+    assert reasons([60.0] * 10, gnss_until_s=0.0)[:3] == ["gated", "gated", "reacquired"]
+
+
 def test_a_late_fix_is_replayed_at_its_capture_epoch_naive_mode_applies_it_on_arrival() -> None:
     """Replay: a fix arriving 0.3 s late leaves the same state as the same fix arriving on time.
     Naive: it is applied at its arrival epoch as if current."""

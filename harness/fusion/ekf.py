@@ -54,7 +54,14 @@ mutually consistent, ``(y_i - y_j)^T (S_i + S_j)^-1 (y_i - y_j) <= chi2_2(p)`` (
 ``vision_consistency_probability``, 9.210 at 99 %; y the innovation, S its covariance); an
 inconsistent fix restarts the chain from itself, an accepted one ends it. The fix that completes a
 chain of ``vision_reacquire_count`` (3) is applied with the horizontal variances inflated by its
-squared innovation ("reacquired").
+squared innovation ("reacquired"). While GNSS is in use (a GNSS position accepted in the last
+``gnss_in_use_s``, GNSS not flagged) the filter has not drifted on its own, and a chain of fixes
+that all disagree with it by the same amount is a biased view (the same ground seen again, a
+registration offset) more likely than a filter gone astray: then the chain re-acquires only once
+its first and last innovations disagree at the same bound, the steady drift a spoofer's drag-off
+makes. Measured over 6 seeds of the Brandenburg scenario (session 6): without that condition the
+SVR pipeline re-acquired 14 times with GNSS present, and one seed ended its outage 473 m off
+against 35 m for INS + GNSS.
 
 Latency (``latency_mode``): ``"replay"`` (default) keeps the last ``replay_window_s`` of epochs
 (:mod:`.replay`); a measurement arriving after its capture epoch rolls the filter back there,
@@ -184,6 +191,8 @@ class FilterConfig:
     * ``vision_reacquire_count`` (3) and ``vision_consistency_probability`` (0.99): a rejected vision
       fix is applied ("reacquired") only when it completes a chain of this many consecutive rejected
       fixes whose consecutive innovations agree at this chi-square probability (2 dof: 9.210);
+      ``gnss_in_use_s`` (1 s): for this long after an accepted GNSS position the chain must also
+      have drifted, first against last innovation (module doc);
     * ``error_state_drop_tau`` (5): an error state no measurement has named for this many of its
       correlation times is dropped (it has decorrelated to within exp(-5) = 0.7 %);
     * ``latency_mode`` ("replay") and ``replay_window_s`` (15 s; older fixes are logged "stale");
@@ -206,6 +215,7 @@ class FilterConfig:
     gate_reset_count: int = 5
     vision_reacquire_count: int = 3
     vision_consistency_probability: float = 0.99
+    gnss_in_use_s: float = 1.0
     error_state_drop_tau: float = 5.0
     latency_mode: Literal["replay", "naive"] = "replay"
     replay_window_s: float = 15.0
@@ -308,6 +318,7 @@ class _Book(NamedTuple):
     vision_chain: tuple[
         tuple[FloatArray, FloatArray], ...
     ]  # (innovation, its covariance) of consecutive rejected fixes
+    gnss_accepted_s: float  # state time of the last accepted GNSS position
 
 
 _EMPTY_WINDOWS: tuple[tuple[tuple[int, FloatArray], ...], ...] = ((), ())
@@ -380,7 +391,16 @@ class StreamingFilter:
         self._spoof_readmit = [self._gate[d] for d in dims]  # hysteresis: back under the 99 % gate
         nan = math.nan
         self._book = _Book(
-            (0,) * len(_KINDS), _EMPTY_WINDOWS, _ZERO_SUMS, (0.0, 0.0), False, nan, nan, ErrorStates(self._period), ()
+            (0,) * len(_KINDS),
+            _EMPTY_WINDOWS,
+            _ZERO_SUMS,
+            (0.0, 0.0),
+            False,
+            nan,
+            nan,
+            ErrorStates(self._period),
+            (),
+            -math.inf,
         )
         length = max(1, math.ceil(config.replay_window_s / self._period)) + 1
         self._history: History[_Book, _Queued] = History(length)
@@ -637,7 +657,8 @@ class StreamingFilter:
         elif kind == "vision":
             chain = self._extend_chain(chain, y, s)
             reason = "gated"
-            if len(chain) >= self.config.vision_reacquire_count:
+            gnss_in_use = not book.flagged and t_apply - book.gnss_accepted_s <= self.config.gnss_in_use_s
+            if len(chain) >= self.config.vision_reacquire_count and (not gnss_in_use or self._drifted(chain)):
                 reason, chain = "reacquired", ()
         elif count + 1 >= self.config.gate_reset_count:
             reason, count = "reset", 0
@@ -652,6 +673,8 @@ class StreamingFilter:
             book = book._replace(rejections=_set(book.rejections, k, count))
         if kind == "vision" and chain is not book.vision_chain:
             book = book._replace(vision_chain=chain)
+        if kind == "gnss" and reason == "accepted":
+            book = book._replace(gnss_accepted_s=t_apply)
         applied = reason in ("accepted", "reset", "reacquired")
         self._book = book
         if applied:
@@ -671,6 +694,12 @@ class StreamingFilter:
             if float(d @ _inv(s + s_last) @ d) <= self._vision_consistency:
                 return (*chain, (y, s))
         return ((y, s),)
+
+    def _drifted(self, chain: tuple[tuple[FloatArray, FloatArray], ...]) -> bool:
+        """Whether the chain's first and last innovations disagree beyond the consistency bound."""
+        (y_first, s_first), (y_last, s_last) = chain[0], chain[-1]
+        d = y_last - y_first
+        return float(d @ _inv(s_first + s_last) @ d) > self._vision_consistency
 
     def _monitor(self, book: _Book, i: int, y: FloatArray, hph: FloatArray, r: FloatArray) -> _Book:
         """One step of the spoofing monitor for GNSS kind ``i`` (see the module doc)."""
