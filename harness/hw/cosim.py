@@ -61,6 +61,8 @@ HDL_LIBRARY = "top"
 GHDL_ARGS = ["--std=08"]  # given to analysis and to elaboration + run
 _BENCH_MODULE = cosim_bench.__name__
 _LOG_TAIL_LINES = 40
+# analysed into the work library with everything they instantiate: edge_stream (svm_rom, svm_core), svm_literal
+_BUILD_TOPLEVELS = ("edge_stream", "svm_literal")
 
 
 class CosimError(HarnessError):
@@ -134,15 +136,16 @@ def build(fixed: FixedPointModel) -> Path:
     target.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{target.name}-", dir=target.parent))
     try:
-        get_runner("ghdl").build(
-            sources=sources,
-            hdl_library=HDL_LIBRARY,
-            hdl_toplevel="edge_stream",  # instantiates svm_rom and svm_core: analyses everything
-            build_args=GHDL_ARGS,
-            build_dir=staging,
-            always=True,
-            log_file=staging / "build.log",
-        )
+        for toplevel in _BUILD_TOPLEVELS:
+            get_runner("ghdl").build(
+                sources=sources,
+                hdl_library=HDL_LIBRARY,
+                hdl_toplevel=toplevel,
+                build_args=GHDL_ARGS,
+                build_dir=staging,
+                always=True,
+                log_file=staging / "build.log",
+            )
     except (RuntimeError, SystemExit) as exc:
         raise CosimError(f"GHDL build failed ({exc}):\n{_tail(staging / 'build.log')}") from None
     try:
