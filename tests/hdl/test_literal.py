@@ -1,0 +1,105 @@
+"""svm_literal (N1, N3, N9) in GHDL: the cocotb testbench against the bit-true LiteralModel, the generic guards."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.hdl import require_ghdl
+
+require_ghdl()
+
+from harness.hw.cosim import GHDL_ARGS, HDL_LIBRARY, run_bench  # noqa: E402
+from harness.hw.cosim_bench import ENV_ARCH, ENV_INPUT  # noqa: E402
+from harness.hw.literal_model import LiteralModel, binary_codes, cycles_per_window, window_words  # noqa: E402
+from harness.hw.timing import ARCHITECTURES, Architecture  # noqa: E402
+from harness.vision.svr import load_model  # noqa: E402
+from harness.vision.windows import all_patterns  # noqa: E402
+
+ARCHS = [ARCHITECTURES[name] for name in ("N1", "N3", "N9")]
+MAX_SV = 128  # the entity's default
+SEED = 7  # numpy generator of the second model's support-vector offsets
+SV_JITTER = 1 << 14  # the second model's SV words move by up to +/- 0.25 (Q2.16) off the binary corners
+EXTREMES = (-(1 << 17), (1 << 17) - 1)  # signed Q2.16 limits: differences beyond 17 bits saturate
+
+
+def second_model() -> LiteralModel:
+    """A model unlike the shipped one in every part the write port loads: every other support vector, moved
+    off the binary corners (the first two to the word's limits), 1.5 x the alphas with the largest negated,
+    another bias and nine different kernel widths."""
+    model = load_model()
+    coef = 1.5 * model.dual_coef[::2]
+    coef[np.argmax(np.abs(coef))] *= -1.0
+    other = dataclasses.replace(
+        model, support_vectors=model.support_vectors[::2], dual_coef=coef, intercept=model.intercept + 0.1
+    )
+    literal = LiteralModel.from_model(other, sigmas=[s * (0.7 + 0.1 * i) for i, s in enumerate(model.sigma)])
+    rng = np.random.default_rng(SEED)
+    codes = literal.support_vectors + rng.integers(-SV_JITTER, SV_JITTER + 1, size=literal.support_vectors.shape)
+    codes[0], codes[1] = EXTREMES[0], EXTREMES[1]
+    return dataclasses.replace(literal, support_vectors=codes)
+
+
+@pytest.fixture(scope="module")
+def models() -> list[LiteralModel]:
+    """The shipped model and the second one; the second classifies the patterns differently."""
+    first, second = LiteralModel.from_model(load_model()), second_model()
+    codes = binary_codes(all_patterns())
+    assert first.n_sv != second.n_sv
+    assert 0 < second.classify(codes).sum() < len(codes), "the second model must give both classes"
+    assert np.sum(first.classify(codes) != second.classify(codes)) > 10
+    return [first, second]
+
+
+@pytest.fixture
+def literal_reference(models: list[LiteralModel], arch: Architecture, tmp_path: Path) -> Path:
+    """Window words and, per model, write-port words, edge, acc + bias and latency, as literal_tb reads them."""
+    codes = binary_codes(all_patterns())
+    data = {
+        "windows": window_words(codes),
+        "models": [
+            {
+                "writes": m.writes(MAX_SV),
+                "edge": m.classify(codes).tolist(),
+                "acc": m.decision(codes).tolist(),
+                "latency": cycles_per_window(m.n_sv, arch.neurons),
+            }
+            for m in models
+        ],
+    }
+    path = tmp_path / "literal.json"
+    path.write_text(json.dumps(data), encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("arch", ARCHS, ids=[a.id for a in ARCHS])
+def test_literal_testbench(arch: Architecture, rtl: Path, literal_reference: Path) -> None:
+    """All 512 windows in order; a second model loaded through the write port, shuffled with gaps; reset
+    mid-computation: bit-exact acc + bias and edge, exact latency."""
+    env = {ENV_ARCH: arch.id, ENV_INPUT: str(literal_reference)}
+    run_bench(rtl, "svm_literal", "tests.hdl.literal_tb", {"NEURONS": arch.neurons, "MAX_SV": MAX_SV}, env)
+
+
+@pytest.mark.parametrize(
+    ("generic", "message"),
+    [
+        ("NEURONS=0", "NEURONS must be 1 (N#1), 3 (N#3) or 9 (N#9), got 0"),
+        ("NEURONS=4", "NEURONS must be 1 (N#1), 3 (N#3) or 9 (N#9), got 4"),
+        ("MAX_SV=1025", "MAX_SV must be at most 1024, got 1025"),
+    ],
+)
+def test_illegal_generics_fail_elaboration(generic: str, message: str, rtl: Path) -> None:
+    run = subprocess.run(
+        ["ghdl", "-r", *GHDL_ARGS, f"--workdir={rtl}", f"--work={HDL_LIBRARY}", "svm_literal", f"-g{generic}"],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=60,
+    )
+    assert run.returncode != 0
+    assert message in run.stdout + run.stderr
