@@ -388,9 +388,12 @@ begin
   begin
     if rising_edge(clk_i) then
       if wr_en = '1' and addr_i(ADDR_BITS_c - 1 downto ADDR_BITS_c - 2) = REGION_REG_c then
-        if offset < DIMS_c then
-          width_r(to_integer(offset)) <= unsigned(data_i(WIDTH_BITS_c - 1 downto 0));
-        elsif offset = REG_BIAS_c then
+        for k in 0 to DIMS_c - 1 loop  -- static indices: GHDL 2.0 synthesis turns a dynamic one into a loop
+          if offset = k then
+            width_r(k) <= unsigned(data_i(WIDTH_BITS_c - 1 downto 0));
+          end if;
+        end loop;
+        if offset = REG_BIAS_c then
           bias_r <= data_i;
         elsif offset = REG_LAST_SV_c and unsigned(data_i) < MAX_SV then
           last_sv_r <= to_integer(unsigned(data_i));
