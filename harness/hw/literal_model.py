@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from harness.hw.timing import N_DIMS
 from harness.vision.fixedpoint import EXP_FRAC_BITS, MAG_BITS, WORD_BITS
 from harness.vision.svr import SvrModel
 
@@ -45,10 +46,8 @@ __all__ = [
     "cycles_per_window",
 ]
 
-N_DIMS = 9
 PIX_FRAC_BITS = 16  # pixels and support vectors: signed Q2.16
 WIDTH_FRAC_BITS = 13  # width factors: UQ4.13
-SQ_BITS = 18  # squares: UQ2.16
 ALPHA_FRAC_BITS = 12  # alphas, products, accumulator and bias: ...12 fraction bits
 EXP_ADDR_BITS = 12  # EXP table: 2^12 entries
 EXP_STEP_BITS = 8  # EXP index: the distance rounded to 2^-8
