@@ -313,6 +313,8 @@ def run_vision(
                 1.0 - MATCHER_WHITE_FRACTION,
                 tau,
                 min_separation_m=0.5 * footprint if capture else 0.0,
+                peak_ratio=fix.peak_ratio,
+                min_peak_ratio=scenario.pipelines.capture_peak_ratio if capture else 1.0,
             )
             if corroborated:
                 flt.add(vision_measurement(fix, age, rays, estimate.pose.rpy_rad, registration, tau))
