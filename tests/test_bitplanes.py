@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from harness.geo.synthetic import SyntheticTileSpec, render_synthetic_pair
-from harness.vision.bitplanes import apply_truth_table_packed, compile_truth_table
+from harness.vision.bitplanes import (
+    FIRST_STEP,
+    apply_truth_table_above,
+    apply_truth_table_packed,
+    compile_truth_table,
+)
 from harness.vision.edges import make_detector
 from harness.vision.edges.base import WindowDetector
 from harness.vision.preprocess import binarise, otsu_threshold, to_gray
@@ -106,6 +111,11 @@ def test_table_contract_is_enforced() -> None:
         apply_truth_table_packed(np.zeros((4, 4), np.uint8), np.zeros(256, np.uint8))
     with pytest.raises(ValueError, match="only 0 and 1"):
         compile_truth_table(np.full(N_PATTERNS, 2, np.uint8))
+    table = TABLES["shipped"]
+    with pytest.raises(ValueError, match="2-D uint8"):
+        apply_truth_table_above(np.zeros((4, 4), np.float32), 0, table)
+    with pytest.raises(ValueError, match=r"0\.\.255, got 256"):
+        apply_truth_table_above(np.zeros((4, 4), np.uint8), 256, table)
 
 
 def test_shipped_table_compiles_to_a_short_program() -> None:
@@ -153,14 +163,14 @@ def test_scalar_paths_take_any_binary_dtype_and_give_uint8() -> None:
         apply_truth_table(binary, np.zeros(256, np.uint8))
 
 
-def test_parity_is_a_chain_of_eight_xors_in_one_reused_buffer() -> None:
+def test_parity_is_a_chain_of_eight_xors() -> None:
     """Parity of the nine pixels: every diagram node is 'the next variable XOR the rest', one word XOR
-    each, 8 in all; each intermediate is read once by the next step, so a single work buffer serves them
-    all and the last step writes the output (-1)."""
+    each, 8 in all; each step after the first reads the one before it, and the last is the result."""
     parity = (all_patterns().sum(axis=1) % 2).astype(np.uint8)
     program = compile_truth_table(parity)
     assert program.n_operations == 8 and all(op == "xor" for op, _, _ in program.steps)
-    assert program.slots == (0,) * 7 + (-1,) and program.n_slots == 1
+    assert all(FIRST_STEP + i - 1 in (a, b) for i, (_, a, b) in enumerate(program.steps) if i)
+    assert program.result == FIRST_STEP + 7
     binary = np.random.default_rng(9).integers(0, 2, (20, 70)).astype(np.uint8)
     np.testing.assert_array_equal(apply_truth_table_packed(binary, parity), apply_truth_table(binary, parity))
 
@@ -168,8 +178,7 @@ def test_parity_is_a_chain_of_eight_xors_in_one_reused_buffer() -> None:
 @pytest.mark.parametrize("value", [0, 1])
 def test_constant_tables_compile_to_no_steps(value: int) -> None:
     program = compile_truth_table(np.full(N_PATTERNS, value, np.uint8))
-    assert (program.steps, program.result, program.constant) == ((), None, value)
-    assert (program.slots, program.n_slots, program.n_operations) == ((), 0, 0)
+    assert (program.steps, program.result, program.constant, program.n_operations) == ((), None, value, 0)
 
 
 def test_packed_path_returns_uint8_for_every_size() -> None:
@@ -177,3 +186,16 @@ def test_packed_path_returns_uint8_for_every_size() -> None:
     for shape in ((2, 70), (70, 2), (5, 64), (5, 65)):
         out = apply_truth_table_packed(np.ones(shape, np.uint8), table)
         assert out.dtype == np.uint8 and out.shape == shape
+
+
+@pytest.mark.parametrize("name", ["shipped", "random-2", "not-corner", "one"])
+def test_table_on_gray_above_a_level_equals_the_table_on_the_thresholded_image(name: str) -> None:
+    """apply_truth_table_above thresholds inside the packing: the same edges as thresholding first, at
+    every level from 0 to 255 (255: no pixel is above it) and for widths with a partial last word."""
+    table = TABLES[name]
+    rng = np.random.default_rng(21)
+    for shape in ((3, 3), (17, 64), (9, 129), (40, 333), (30, 1100)):
+        gray = rng.integers(0, 256, shape, dtype=np.uint8)
+        for level in (0, 1, 63, 127, 128, 200, 254, 255):
+            expected = apply_truth_table((gray > level).astype(np.uint8), table)
+            np.testing.assert_array_equal(apply_truth_table_above(gray, level, table), expected)

@@ -1,6 +1,7 @@
 """What the harness keeps in its cache folder (``$HARNESS_CACHE_DIR`` or ``~/.cache/harness``):
 generated synthetic tiles, the GHDL cosimulation builds and tables (``rtl/``), synthesis reports
-(``synth/``). Everything there is derived and is rebuilt on demand."""
+(``synth/``), the compiled truth-table kernels of the bit-parallel edge map (``kernels/``). Everything
+there is derived and is rebuilt on demand."""
 
 from __future__ import annotations
 

@@ -1,36 +1,44 @@
 """Bit-parallel evaluation of a 3x3 truth table: 64 pixels per machine word.
 
-The binary image is packed row by row into little-endian uint64 words (pixel ``c`` of a row is bit
-``c % 64`` of word ``c // 64``; every row padded to whole words). The nine window bit-planes are then
-cheap: the left and right neighbours are the packed image shifted by one bit (with the carry from
-the adjacent word), the rows above and below are the same words one row earlier or later. The
-table's Boolean function is compiled once (cached by the table's bytes) into a reduced ordered
-decision diagram whose variable order is searched for the fewest word operations; each node is at
-most three AND/OR/XOR operations on whole words. The result is masked to the interior (the border
-is 0, as in :func:`harness.vision.windows.apply_truth_table`) and unpacked.
+The binary image (pixel > level) is packed row by row into little-endian uint64 words
+(:mod:`harness.vision.bitpack`: pixel ``c`` of a row is bit ``c % 64`` of word ``c // 64``; every
+row padded to whole words). The nine window bit-planes are then cheap: the left and right
+neighbours are the packed image shifted by one bit (with the carry from the adjacent word), the rows
+above and below are the same words one row earlier or later. The table's Boolean function is
+compiled once (cached by the table's bytes) into a reduced ordered decision diagram whose variable
+order is searched for the fewest word operations; each node is at most three AND/OR/XOR operations
+on whole words. That straight-line program is then written out as the body of a numba loop over the
+words (:func:`kernel_source`), so the planes and every intermediate stay in registers and LLVM
+vectorises the loop (several words per instruction); the module is kept in the cache folder with
+numba's machine code beside it, so each table compiles once per machine. The result is masked to the
+interior (the border is 0, as in :func:`harness.vision.windows.apply_truth_table`) and unpacked.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
+import importlib.util
+import os
+import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
+from harness.geo.source import cache_dir
+from harness.vision.bitpack import WORD_BITS, pack_rows_above, unpack_rows
 from harness.vision.windows import N_PATTERNS
 
-__all__ = ["WordProgram", "compile_truth_table", "apply_truth_table_packed"]
+__all__ = ["WordProgram", "compile_truth_table", "apply_truth_table_packed", "apply_truth_table_above"]
 
 N_VARS = 9
-WORD_BITS = 64
 # operands of a program: 0..8 the window bit-planes x_k, 9..17 their complements, 18.. step results
 NOT = N_VARS
 FIRST_STEP = 2 * N_VARS
 Op = Literal["and", "or", "xor"]
-_UFUNCS = {"and": np.bitwise_and, "or": np.bitwise_or, "xor": np.bitwise_xor}
-_ONE = np.uint64(1)
-_TOP = np.uint64(WORD_BITS - 1)
+_OPERATORS = {"and": "&", "or": "|", "xor": "^"}
 
 
 @dataclass(frozen=True)
@@ -46,8 +54,6 @@ class WordProgram:
     constant: int
     order: tuple[int, ...]  # decision-diagram variable order, top first
     complemented_columns: frozenset[int]  # window columns (0..2) whose complemented planes are read
-    slots: tuple[int, ...]  # work buffer of each step's result, reused once dead; -1: the output
-    n_slots: int
 
     @property
     def n_operations(self) -> int:
@@ -98,33 +104,12 @@ def _build(table: np.ndarray, order: tuple[int, ...]) -> WordProgram:
         return operand
 
     if f in (0, (1 << N_PATTERNS) - 1):
-        return WordProgram((), None, int(f != 0), order, frozenset(), (), 0)
+        return WordProgram((), None, int(f != 0), order, frozenset())
     result = node(0, f)
     assert not steps or result == FIRST_STEP + len(steps) - 1, "the root is the last step"
     reads = [o for _, a, b in steps for o in (a, b)] + [result]
     complemented = frozenset((o - NOT) % 3 for o in reads if NOT <= o < FIRST_STEP)
-    slots, n_slots = _allocate(steps)
-    return WordProgram(tuple(steps), result, 0, order, complemented, slots, n_slots)
-
-
-def _allocate(steps: list[tuple[Op, int, int]]) -> tuple[tuple[int, ...], int]:
-    """Work buffer per step (the last step, the result, writes the output: -1), reusing dead results."""
-    last_read = {o: i for i, (_, a, b) in enumerate(steps) for o in (a, b)}
-    free: list[int] = []
-    slots: list[int] = []
-    n_slots = 0
-    for i, (_, a, b) in enumerate(steps):
-        for o in {a, b}:  # operands read for the last time here free their buffers for this step
-            if o >= FIRST_STEP and last_read[o] == i:
-                free.append(slots[o - FIRST_STEP])
-        if i == len(steps) - 1:
-            slots.append(-1)
-        elif free:
-            slots.append(free.pop())
-        else:
-            slots.append(n_slots)
-            n_slots += 1
-    return tuple(slots), n_slots
+    return WordProgram(tuple(steps), result, 0, order, complemented)
 
 
 @functools.lru_cache(maxsize=256)
@@ -153,33 +138,78 @@ def compile_truth_table(table: np.ndarray) -> WordProgram:
     return _compile(np.ascontiguousarray(table).tobytes(), table.dtype.str)
 
 
-def _column_planes(words: np.ndarray) -> list[np.ndarray]:
-    """Flat packed rows -> planes of window columns 0, 1, 2: bit ``p`` holds pixel ``p - 1``, ``p``, ``p + 1``."""
-    carry = np.empty(len(words) - 1, np.uint64)
-    left = np.left_shift(words, _ONE)
-    left[1:] |= np.right_shift(words[:-1], _TOP, out=carry)
-    right = np.right_shift(words, _ONE)
-    right[:-1] |= np.left_shift(words[1:], _TOP, out=carry)
-    return [left, words, right]
+def _operand(o: int) -> str:
+    """Source text of operand ``o``: plane ``l``/``c``/``r`` (window column) of window row 0..2, its
+    complement, or a step's result."""
+    if o < FIRST_STEP:
+        k = o % NOT
+        plane = f"{'lcr'[k % 3]}{k // 3}"
+        return plane if o < NOT else f"(~{plane})"
+    return f"t{o}"
 
 
-def _evaluate(program: WordProgram, columns: list[np.ndarray], row_words: int, out: np.ndarray) -> None:
-    """Run ``program`` into ``out``, the packed output rows 1..H-2 (flat, ``row_words`` per row)."""
-    n = len(out)
-    inverted = {c: np.invert(columns[c]) for c in program.complemented_columns}
-    operands: dict[int, np.ndarray] = {}
-    for k in range(N_VARS):
-        rows = slice((k // 3) * row_words, (k // 3) * row_words + n)
-        operands[k] = columns[k % 3][rows]
-        if k % 3 in inverted:
-            operands[NOT + k] = inverted[k % 3][rows]
-    if not program.steps:  # the function is one plane
-        assert program.result is not None
-        out[:] = operands[program.result]
-        return
-    work = np.empty((program.n_slots, n), np.uint64)
-    for i, ((op, a, b), slot) in enumerate(zip(program.steps, program.slots, strict=True)):
-        operands[FIRST_STEP + i] = _UFUNCS[op](operands[a], operands[b], out=out if slot < 0 else work[slot])
+def kernel_source(program: WordProgram) -> str:
+    """A Python module whose numba function ``evaluate(padded, row_words, mask, out)`` runs ``program``:
+    ``padded`` holds the packed rows (H * row_words words) with one zero word before and after,
+    ``out`` the flat packed rows 1..H-2, each word the program on its nine planes AND ``mask``."""
+    steps = [f"        t{FIRST_STEP + i} = {_operand(a)} {_OPERATORS[op]} {_operand(b)}"
+             for i, (op, a, b) in enumerate(program.steps)]  # fmt: skip
+    constant = "ALL" if program.constant else "NONE"
+    result = constant if program.result is None else _operand(program.result)
+    lines = [
+        '"""Written by harness.vision.bitplanes.kernel_source for one truth table; compiled by numba."""',
+        "import numba",
+        "import numpy as np",
+        "",
+        f"ONE, TOP, ALL, NONE = np.uint64(1), np.uint64({WORD_BITS - 1}), ~np.uint64(0), np.uint64(0)",
+        f"ORDER = {program.order}  # decision-diagram variable order, top first",
+        "",
+        "",
+        "@numba.njit(cache=True, boundscheck=False)",
+        "def evaluate(padded, row_words, mask, out):",
+        "    n = out.size",
+        # window rows 0, 1, 2 of output word i: words i, i + row_words, i + 2 row_words of the image,
+        # at index i + 1 of these views (the neighbours at i and i + 2; the outer ones are the zeros)
+        *(f"    w{r} = padded[{r} * row_words : {r} * row_words + n + 2]" for r in range(3)),
+        "    for i in range(n):",
+        *(
+            line
+            for r in range(3)
+            for line in (
+                f"        c{r} = w{r}[i + 1]",
+                f"        l{r} = (c{r} << ONE) | (w{r}[i] >> TOP)",  # bit p: pixel p - 1
+                f"        r{r} = (c{r} >> ONE) | (w{r}[i + 2] << TOP)",  # bit p: pixel p + 1
+            )
+        ),  # fmt: skip
+        *steps,
+        f"        out[i] = {result} & mask[i]",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+Kernel = Callable[[np.ndarray, int, np.ndarray, np.ndarray], None]
+
+
+@functools.lru_cache(maxsize=64)
+def _kernel(table_bytes: bytes, dtype: str) -> Kernel:
+    """The compiled ``evaluate`` of the table's program. The module is written once to the cache
+    folder (``kernels/``, named by its content's hash) so that numba keeps the machine code beside
+    it: a table is compiled once per machine, not once per process."""
+    source = kernel_source(_compile(table_bytes, dtype))
+    digest = hashlib.sha256(source.encode()).hexdigest()[:20]
+    path = cache_dir() / "kernels" / f"truth_table_{digest}.py"
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        partial = path.with_suffix(f".{os.getpid()}.tmp")
+        partial.write_text(source)
+        partial.replace(path)
+    spec = importlib.util.spec_from_file_location(f"harness_truth_table_{digest}", path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # numba's cached machine code finds its module by name
+    spec.loader.exec_module(module)
+    return module.evaluate
 
 
 @functools.lru_cache(maxsize=64)
@@ -190,28 +220,42 @@ def _interior_mask(height: int, width: int, row_words: int) -> np.ndarray:
     return np.tile(np.packbits(bits, bitorder="little").view(np.uint64), height - 2)
 
 
+def apply_truth_table_above(image: np.ndarray, level: int, table: np.ndarray) -> np.ndarray:
+    """Edge image (H, W) uint8 in {0, 1}: ``table`` applied to the binary image ``image > level``.
+
+    ``image`` (H, W) uint8, ``level`` 0..255; equal to
+    ``apply_truth_table((image > level).astype(np.uint8), table)`` without forming the binary image:
+    64 pixels per word operation.
+    """
+    if table.shape != (N_PATTERNS,):
+        raise ValueError(f"a truth table has {N_PATTERNS} entries, got shape {table.shape}")
+    if image.dtype != np.uint8 or image.ndim != 2:
+        raise ValueError(f"the table is applied to a 2-D uint8 image, got {image.dtype} {image.shape}")
+    if not 0 <= level <= 255:
+        raise ValueError(f"a level of uint8 pixels is 0..255, got {level}")
+    kernel = _kernel(np.ascontiguousarray(table).tobytes(), table.dtype.str)
+    h, w = image.shape
+    if h < 3 or w < 3:
+        return np.zeros((h, w), np.uint8)
+    row_words = -(-w // WORD_BITS)
+    padded = np.empty(h * row_words + 2, np.uint64)
+    padded[0] = padded[-1] = 0
+    pack_rows_above(np.ascontiguousarray(image), int(level), padded[1:-1].reshape(h, row_words))
+    words = np.empty((h, row_words), np.uint64)
+    words[0] = words[-1] = 0
+    kernel(padded, row_words, _interior_mask(h, w, row_words), words[1:-1].reshape(-1))
+    edges = np.empty((h, w), np.uint8)
+    unpack_rows(words, edges)
+    return edges
+
+
 def apply_truth_table_packed(binary: np.ndarray, table: np.ndarray) -> np.ndarray:
     """Edge image (H, W) uint8 in {0, 1}, identical to :func:`harness.vision.windows.apply_truth_table`.
 
     ``binary`` (H, W) is read as nonzero = 1; the table is evaluated 64 pixels per word operation.
     """
-    program = compile_truth_table(table)
-    h, w = binary.shape
-    if h < 3 or w < 3:
-        return np.zeros((h, w), np.uint8)
-    row_words = -(-w // WORD_BITS)
-    if w % WORD_BITS == 0:  # rows are whole words: pack the image as one run of bits
-        packed = np.packbits(np.ascontiguousarray(binary).reshape(-1), bitorder="little")
-    else:
-        packed = np.zeros((h, row_words * 8), np.uint8)
-        packed[:, : -(-w // 8)] = np.packbits(binary, axis=1, bitorder="little")
-    out = np.zeros((h, row_words), np.uint64)
-    interior = out[1:-1].reshape(-1)
-    if program.result is None:
-        interior[:] = np.iinfo(np.uint64).max if program.constant else 0
-    else:
-        _evaluate(program, _column_planes(packed.view(np.uint64).reshape(-1)), row_words, interior)
-    interior &= _interior_mask(h, w, row_words)
-    if w % WORD_BITS == 0:
-        return np.unpackbits(out.view(np.uint8).reshape(-1), bitorder="little").reshape(h, w)
-    return np.unpackbits(out.view(np.uint8), axis=1, count=w, bitorder="little")
+    if binary.dtype == np.bool_:
+        binary = binary.view(np.uint8)
+    elif binary.dtype != np.uint8:
+        binary = (binary != 0).view(np.uint8)
+    return apply_truth_table_above(binary, 0, table)

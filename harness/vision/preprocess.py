@@ -3,9 +3,19 @@
 from __future__ import annotations
 
 import cv2
+import numba
 import numpy as np
 
-__all__ = ["GRAY_WEIGHTS", "MIN_VALID_FRACTION", "to_gray", "otsu_threshold", "binarise", "local_otsu_levels"]
+__all__ = [
+    "GRAY_WEIGHTS",
+    "MIN_VALID_FRACTION",
+    "to_gray",
+    "gray_histogram",
+    "otsu_level",
+    "otsu_threshold",
+    "binarise",
+    "local_otsu_levels",
+]
 
 GRAY_WEIGHTS = (0.2989, 0.5870, 0.1140)  # R, G, B (the paper's step 1)
 MIN_VALID_FRACTION = 0.25  # a local Otsu square with fewer valid pixels than this has no level of its own
@@ -20,6 +30,67 @@ def to_gray(rgb: np.ndarray) -> np.ndarray:
     return np.asarray(gray).reshape(rgb.shape[:2])
 
 
+@numba.njit(cache=True, boundscheck=False)
+def _histogram(words: np.ndarray, tail: np.ndarray) -> np.ndarray:
+    # eight sub-histograms, one per byte of a word, so that equal neighbours do not wait on one counter
+    counts = np.zeros(8 * 256, np.int32)
+    byte = np.uint64(0xFF)
+    for i in range(words.size):
+        x = words[i]
+        counts[np.intp(x & byte)] += 1
+        counts[256 + np.intp((x >> np.uint64(8)) & byte)] += 1
+        counts[512 + np.intp((x >> np.uint64(16)) & byte)] += 1
+        counts[768 + np.intp((x >> np.uint64(24)) & byte)] += 1
+        counts[1024 + np.intp((x >> np.uint64(32)) & byte)] += 1
+        counts[1280 + np.intp((x >> np.uint64(40)) & byte)] += 1
+        counts[1536 + np.intp((x >> np.uint64(48)) & byte)] += 1
+        counts[1792 + np.intp(x >> np.uint64(56))] += 1
+    for v in tail:
+        counts[v] += 1
+    return counts.reshape(8, 256).sum(axis=0).astype(np.int64)
+
+
+def gray_histogram(gray: np.ndarray) -> np.ndarray:
+    """Counts (256,) int64 of each uint8 gray level in ``gray`` (any shape)."""
+    if gray.dtype != np.uint8:
+        raise ValueError(f"a gray histogram takes uint8 pixels, got {gray.dtype}")
+    flat = np.ascontiguousarray(gray).reshape(-1)
+    whole = flat.size - flat.size % 8
+    return _histogram(flat[:whole].view(np.uint64), flat[whole:])
+
+
+@numba.njit(cache=True)
+def otsu_level(counts: np.ndarray) -> int:
+    """Otsu's threshold of a 256-level histogram: the last dark level t (binarise with gray > t)
+    maximising the between-class variance; the first strict maximum, 0 when no split has two
+    classes. The same arithmetic, in the same order, as OpenCV's ``THRESH_OTSU`` on 8-bit images
+    (``getThreshVal_Otsu_8u``), so the two give the same level."""
+    scale = 1.0 / counts.sum()
+    mu = 0.0
+    for i in range(256):
+        mu += i * np.float64(counts[i])
+    mu *= scale
+    mu1 = 0.0
+    q1 = 0.0
+    max_sigma = 0.0
+    max_val = 0
+    eps = np.float64(np.finfo(np.float32).eps)
+    for i in range(256):
+        p_i = counts[i] * scale
+        mu1 *= q1
+        q1 += p_i
+        q2 = 1.0 - q1
+        if min(q1, q2) < eps or max(q1, q2) > 1.0 - eps:
+            continue
+        mu1 = (mu1 + i * p_i) / q1
+        mu2 = (mu - q1 * mu1) / q2
+        sigma = q1 * q2 * (mu1 - mu2) * (mu1 - mu2)
+        if sigma > max_sigma:
+            max_sigma = sigma
+            max_val = i
+    return max_val
+
+
 def otsu_threshold(gray: np.ndarray, mask: np.ndarray | None = None) -> int:
     """Otsu's threshold (the level minimising within-class variance) of the gray pixels (under ``mask``).
 
@@ -28,6 +99,8 @@ def otsu_threshold(gray: np.ndarray, mask: np.ndarray | None = None) -> int:
     values = gray if mask is None else gray[mask.astype(bool)]
     if values.size == 0:
         return 0
+    if values.dtype == np.uint8:
+        return int(otsu_level(gray_histogram(values)))
     level, _ = cv2.threshold(values.reshape(1, -1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     return int(level)
 
@@ -98,8 +171,7 @@ def binarise(gray: np.ndarray, mask: np.ndarray | None = None, block_px: int | N
     thresholded too: callers discard them (and the rim next to them) afterwards.
     """
     if block_px is None:
-        if mask is None and gray.dtype == np.uint8 and gray.ndim == 2 and gray.size:
-            # Otsu's level (as otsu_threshold computes it) and src > level, in one cv2 pass
-            return cv2.threshold(gray, 0, 1, cv2.THRESH_BINARY + cv2.THRESH_OTSU)[1]
+        if gray.dtype == np.uint8 and gray.ndim == 2 and gray.size:
+            return cv2.threshold(gray, otsu_threshold(gray, mask), 1, cv2.THRESH_BINARY)[1]
         return (gray > otsu_threshold(gray, mask)).astype(np.uint8)
     return (gray > local_otsu_levels(gray, block_px, mask)).astype(np.uint8)

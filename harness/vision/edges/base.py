@@ -16,8 +16,8 @@ import cv2
 import numpy as np
 
 from harness.errors import HarnessError
-from harness.vision.bitplanes import apply_truth_table_packed
-from harness.vision.preprocess import binarise
+from harness.vision.bitplanes import apply_truth_table_above, apply_truth_table_packed
+from harness.vision.preprocess import binarise, otsu_threshold
 from harness.vision.svr import SvrModel, load_model
 from harness.vision.windows import all_patterns, classify_directly
 
@@ -85,9 +85,9 @@ class WindowDetector:
         self.truth_table = np.asarray(self.classify(all_patterns()), dtype=np.uint8)
 
     def detect(self, gray: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
-        """Edges: the truth table evaluated bit-parallel on the packed binary image."""
-        level_mask = None if mask is None else inner_mask(mask)
-        return restrict_to_mask(apply_truth_table_packed(binarise(gray, level_mask), self.truth_table), mask)
+        """Edges: the truth table evaluated bit-parallel on the image packed above its Otsu level."""
+        level = otsu_threshold(gray, None if mask is None else inner_mask(mask))
+        return restrict_to_mask(apply_truth_table_above(gray, level, self.truth_table), mask)
 
     def segment_map(self, gray: np.ndarray, block_px: int, mask: np.ndarray | None = None) -> np.ndarray:
         """Edges of a whole map, binarised with Otsu levels local to ``block_px`` blocks (of the
