@@ -18,10 +18,11 @@ the run, and the tests check it as well.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
-from harness.vision.preprocess import binarise, local_otsu_levels, otsu_threshold
+from harness.vision.preprocess import binarise, gray_histogram, local_otsu_levels, otsu_level, otsu_threshold
 
 _TIE_RTOL = 1e-12
 
@@ -190,3 +191,30 @@ def test_local_levels_are_otsu_levels_not_means() -> None:
     binary = binarise(gray, block_px=64)
     np.testing.assert_array_equal(binary[gray == 20], 0)
     np.testing.assert_array_equal(binary[gray == 230], 1)
+
+
+def test_compiled_level_is_opencvs_on_varied_histograms() -> None:
+    """otsu_level repeats OpenCV's THRESH_OTSU arithmetic: the same level on uniform, few-valued,
+    narrow, bimodal and two-pixel images (a different order of the sums would split ties differently)."""
+    rng = np.random.default_rng(30)
+    for trial in range(600):
+        n = int(rng.integers(1, 4000))
+        values = [
+            rng.integers(0, 256, n),
+            rng.choice(rng.integers(0, 256, int(rng.integers(1, 5))), n),
+            rng.normal(rng.uniform(0, 255), rng.uniform(0.1, 40), n),
+            np.concatenate([rng.normal(60, 10, n), rng.normal(180, 20, n // 3 + 1)]),
+            rng.integers(0, 256, 2),
+        ][trial % 5]
+        gray = np.clip(values, 0, 255).astype(np.uint8).reshape(1, -1)
+        opencv, _ = cv2.threshold(gray, 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+        assert otsu_level(gray_histogram(gray)) == int(opencv), f"trial {trial}"
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 7), (3, 8), (13, 77), (256, 256)])
+def test_histogram_counts_every_pixel(shape: tuple[int, int]) -> None:
+    gray = np.random.default_rng(shape[1]).integers(0, 256, shape, dtype=np.uint8)
+    np.testing.assert_array_equal(gray_histogram(gray), np.bincount(gray.reshape(-1), minlength=256))
+    np.testing.assert_array_equal(gray_histogram(gray.T), np.bincount(gray.reshape(-1), minlength=256))
+    with pytest.raises(ValueError, match="uint8"):
+        gray_histogram(gray.astype(np.uint16))
