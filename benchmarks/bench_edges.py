@@ -1,10 +1,13 @@
 """Edge maps side by side in one process: our SVR truth table vs OpenCV Canny, Sobel and per-window
 scikit-learn predict, on the same frames; then the per-frame cost of the AVL pipeline.
 
-Our edge map is timed two ways: the bit-parallel path the detectors use
-(:func:`harness.vision.bitplanes.apply_truth_table_packed`) and the per-pixel table look-up it
+Our edge map is timed two ways: the bit-parallel path the detectors use (compiled with numba:
+:func:`harness.vision.bitplanes.apply_truth_table_packed` from the binary image, and from gray the
+detector itself, i.e. Otsu's level from the compiled histogram then
+:func:`harness.vision.bitplanes.apply_truth_table_above`) and the per-pixel table look-up it
 replaced (:func:`harness.vision.windows.apply_truth_table`), each from the binary image and from
-gray (Otsu included). The bandwidth fraction is the time the bytes read and written (the input
+gray (Otsu included). Every path runs on one thread; ``cv2.Canny`` runs with OpenCV's default
+threads (``cv2.getNumThreads()``, printed). The bandwidth fraction is the time the bytes read and written (the input
 image and the edge image, one byte a pixel) would take at this machine's copy bandwidth, measured
 here with a large numpy copy, over the time taken: 1.0 would be a memory-bound edge map.
 
@@ -159,6 +162,8 @@ def main() -> None:
     print(every.to_markdown())
     print("## The bit-parallel edge map against cv2.Canny on the same frames\n")
     print(fast.to_markdown())
+    print(f"Goals: Canny / ours >= 10x from binary, >= 5x from gray. Ours runs on one thread, cv2.Canny on "
+          f"OpenCV's {cv2.getNumThreads()}.\n")  # fmt: skip
     print("## AVL pipeline, per-frame cost on the default scenario (true prior, first 60 valid frames)\n")
     print(avl_benchmark("default", 60).to_markdown())
 

@@ -128,7 +128,7 @@ def test_detectors_use_the_fast_path_exactly() -> None:
     spec = SyntheticTileSpec(math.radians(-23.2), math.radians(-45.9), 0.5, (333, 257), 7)
     gray = to_gray(render_synthetic_pair(spec)[0])
     binary = binarise(gray)
-    assert np.array_equal(binary, (gray > otsu_threshold(gray)).astype(np.uint8))  # binarise's one-pass cv2 path
+    assert np.array_equal(binary, (gray > otsu_threshold(gray)).astype(np.uint8))
     for name in ("svr-float", "svr-fixed"):
         detector = make_detector(name)
         assert isinstance(detector, WindowDetector)

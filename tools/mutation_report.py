@@ -52,6 +52,7 @@ MODULES = (
     Module("vhdl_model", "harness/hw/vhdl_model.py", ("test_hw_model_pkg.py", "test_fixedpoint_rounding.py")),
     Module("preprocess", "harness/vision/preprocess.py", ("test_otsu_reference.py", "test_preprocess.py")),
     Module("windows", "harness/vision/windows.py", ("test_bitplanes.py",)),
+    Module("bitpack", "harness/vision/bitpack.py", ("test_bitpack.py", "test_bitplanes.py")),
     Module("bitplanes", "harness/vision/bitplanes.py", ("test_bitplanes.py",)),
     Module(
         "matching",
@@ -102,8 +103,8 @@ PLANTED = (
     Planted(
         "Otsu replaced by the mean",
         "harness/vision/preprocess.py",
-        "    level, _ = cv2.threshold(values.reshape(1, -1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)\n",
-        "    level = values.mean()\n",
+        "    return int(otsu_level(gray_histogram(values)))\n",
+        "    return int(values.mean())\n",
         "tests/test_otsu_reference.py::test_threshold_is_not_the_mean_on_a_skewed_histogram",
     ),
     Planted(

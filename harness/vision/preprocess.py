@@ -92,17 +92,13 @@ def otsu_level(counts: np.ndarray) -> int:
 
 
 def otsu_threshold(gray: np.ndarray, mask: np.ndarray | None = None) -> int:
-    """Otsu's threshold (the level minimising within-class variance) of the gray pixels (under ``mask``).
-
-    0 when the mask holds no pixel.
+    """Otsu's threshold (the level minimising within-class variance) of the uint8 gray pixels (under
+    ``mask``), as OpenCV's ``THRESH_OTSU`` gives it (:func:`otsu_level`). 0 when the mask holds no pixel.
     """
     values = gray if mask is None else gray[mask.astype(bool)]
     if values.size == 0:
         return 0
-    if values.dtype == np.uint8:
-        return int(otsu_level(gray_histogram(values)))
-    level, _ = cv2.threshold(values.reshape(1, -1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
-    return int(level)
+    return int(otsu_level(gray_histogram(values)))
 
 
 def local_otsu_levels(gray: np.ndarray, block_px: int, mask: np.ndarray | None = None) -> np.ndarray:
@@ -171,7 +167,5 @@ def binarise(gray: np.ndarray, mask: np.ndarray | None = None, block_px: int | N
     thresholded too: callers discard them (and the rim next to them) afterwards.
     """
     if block_px is None:
-        if gray.dtype == np.uint8 and gray.ndim == 2 and gray.size:
-            return cv2.threshold(gray, otsu_threshold(gray, mask), 1, cv2.THRESH_BINARY)[1]
         return (gray > otsu_threshold(gray, mask)).astype(np.uint8)
     return (gray > local_otsu_levels(gray, block_px, mask)).astype(np.uint8)
