@@ -536,7 +536,12 @@ def list_(
 @app.command()
 def synth(
     arch: Annotated[
-        list[str] | None, typer.Option("--arch", help="Architecture to synthesise (repeat; default: N1 N3 N9 ROM).")
+        list[str] | None,
+        typer.Option(
+            "--arch",
+            help="Architecture to synthesise (repeat; default: N1 N3 N9 ROM). N1, N3 and N9 come in both "
+            "datapaths: the binary svm_core and the paper-literal svm_literal.",
+        ),
     ] = None,
     out: Annotated[Path, typer.Option("--out", help="Markdown file to write.")] = Path("results/hw_area.md"),
     force: Annotated[
@@ -552,7 +557,8 @@ def synth(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress spinner.")] = False,
 ) -> None:
-    """FPGA area of the classifier architectures: GHDL synthesis, Yosys synth_xilinx (xc7). Writes a Markdown table."""
+    """FPGA area of the classifier architectures, binary and paper-literal datapaths: GHDL synthesis, Yosys
+    synth_xilinx (xc7). Writes a Markdown table."""
     from harness.hw.synth import area_page
     from harness.hw.timing import ARCHITECTURES
     from harness.io.results import write_text_atomic
@@ -572,7 +578,7 @@ def cache(
     ] = False,
 ) -> None:
     """Show what the cache folder ($HARNESS_CACHE_DIR or ~/.cache/harness) holds and its size, or clear it:
-    generated synthetic tiles, GHDL cosimulation builds and tables, synthesis reports."""
+    generated synthetic tiles, GHDL cosimulation builds and tables, synthesis reports, compiled edge-map kernels."""
     from harness.geo.source import cache_dir
     from harness.io.cache import cache_entries, clear_cache
 

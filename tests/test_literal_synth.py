@@ -6,8 +6,7 @@ import shutil
 
 import pytest
 
-from harness.hw.literal_synth import LITERAL_TOP, literal_area
-from harness.hw.synth import PAPER_AREA, SynthError
+from harness.hw.synth import LITERAL_TOP, PAPER_AREA, SynthError, literal_area
 
 _TOOLS = [tool for tool in ("ghdl", "yosys") if shutil.which(tool) is None]
 needs_tools = pytest.mark.skipif(

@@ -19,6 +19,7 @@ import pytest
 from harness.errors import HarnessError
 from harness.hw import synth
 from harness.hw.synth import (
+    LITERAL_TOP,
     PAPER_AREA,
     ROM_LUT_GOAL,
     AreaReport,
@@ -146,10 +147,10 @@ def test_restore_pmux_defaults_from_the_vhdl_netlist() -> None:
         restore_pmux_defaults(PMUX_VERILOG, "")
 
 
-def _fake_report(arch: str, luts: int, dsp48: int = 0) -> AreaReport:
+def _fake_report(arch: str, luts: int, dsp48: int = 0, top: str | None = None) -> AreaReport:
     return AreaReport(
         arch=arch,
-        top=ARCHITECTURES[arch].hdl_toplevel,
+        top=top or ARCHITECTURES[arch].hdl_toplevel,
         generics={},
         model_hash="0" * 12,
         luts=luts,
@@ -180,6 +181,21 @@ def test_area_table_and_goals_without_tools() -> None:
     assert "- N1: 1000 LUTs < the paper's 969: NOT met" in page
     assert "- N9: 100 LUTs < the paper's 8328: met" in page
     assert f"- ROM: 19 LUTs < {ROM_LUT_GOAL} (and no DSP48): met" in page
+    assert "paper-literal datapath's netlists are not simulated" not in page
+
+
+def test_literal_rows_have_their_own_cycles_and_goal_lines() -> None:
+    """The paper-literal datapath's row: n_sv * 9 / neurons + 9 cycles (not the binary core's + 6), its
+    own goal line beside the binary one, and the page says its netlist is not simulated."""
+    reports = [_fake_report("N3", 161, 1), _fake_report("N3", 675, 7, top=LITERAL_TOP)]
+    table = area_table(reports, n_sv=58)
+    rows = {row[0]: dict(zip(table.columns, row, strict=True)) for row in table.rows}
+    assert rows["N3"]["cycles/window"] == "180" and rows["N3 (svm_literal)"]["cycles/window"] == "183"
+    assert rows["N3 (svm_literal)"]["paper LUTs"] == "2865" and rows["N3 (svm_literal)"]["DSP48"] == "7"
+    page = area_markdown(reports, table)
+    assert "- N3: 161 LUTs < the paper's 2865: met" in page
+    assert "- N3 (svm_literal): 675 LUTs < the paper's 2865: met" in page
+    assert "paper-literal datapath's netlists are not simulated" in page
 
 
 def test_area_report_json_round_trip() -> None:

@@ -38,6 +38,7 @@ import numpy as np
 from harness.errors import HarnessError
 from harness.eval.tables import Table
 from harness.geo.source import cache_dir
+from harness.hw import literal_model
 from harness.hw.timing import ARCHITECTURES, Architecture, get_architecture
 from harness.hw.vhdl_model import FILES_LIST, MODEL_PACKAGE_PATH, hdl_sources
 from harness.io.results import versions_note, write_json_atomic
@@ -49,6 +50,9 @@ __all__ = [
     "YOSYS_FAMILY",
     "ROM_LUT_GOAL",
     "synthesize",
+    "LITERAL_TOP",
+    "DEFAULT_MAX_SV",
+    "literal_area",
     "default_generics",
     "tool_versions",
     "parse_stat",
@@ -424,6 +428,26 @@ def synthesize(
     return report
 
 
+LITERAL_TOP = "svm_literal"  # the paper-literal datapath (18-bit subtract and square, EXP table)
+DEFAULT_MAX_SV = 128  # svm_literal's default: support vectors its memories hold
+
+
+def literal_area(arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = True) -> AreaReport:
+    """Yosys cell counts of the paper-literal datapath ``svm_literal`` with the neurons of ``arch``
+    (N1, N3 or N9) and memories for ``max_sv`` support vectors, through :func:`synthesize` (same flow
+    and cache). The model lives in on-chip memories written at run time, so the area does not depend
+    on the trained model, only on ``NEURONS`` and ``MAX_SV``.
+
+    Raises :class:`SynthError` for the ROM (it has no neurons) or when a tool fails.
+    """
+    spec = get_architecture(arch)
+    if not spec.neurons:
+        raise SynthError(f"{spec.id} has no neurons: the literal datapath comes as N1, N3 or N9")
+    return synthesize(
+        spec.id, top=LITERAL_TOP, generics={"NEURONS": spec.neurons, "MAX_SV": max_sv}, use_cache=use_cache
+    )
+
+
 @dataclass(frozen=True)
 class NetlistCheck:
     """The synthesised netlist (Xilinx cells, Yosys' simulation models) driven through the 512 windows in order.
@@ -636,11 +660,11 @@ def area_table(reports: Sequence[AreaReport], n_sv: int | None = None) -> Table:
     for r in reports:
         spec = ARCHITECTURES[r.arch]
         paper_luts, paper_ffs = PAPER_AREA.get(r.arch, (None, None))
-        name = r.arch if r.top == spec.hdl_toplevel else f"{r.arch} ({r.top})"
+        literal = r.top == LITERAL_TOP
         rows.append(
             (
-                name,
-                spec.cycles_per_window(n_sv),
+                _label(r),
+                literal_model.cycles_per_window(n_sv, spec.neurons) if literal else spec.cycles_per_window(n_sv),
                 r.luts,
                 r.ffs,
                 r.dsp48,
@@ -655,13 +679,19 @@ def area_table(reports: Sequence[AreaReport], n_sv: int | None = None) -> Table:
     return Table.build(columns, rows)
 
 
+def _label(report: AreaReport) -> str:
+    """The architecture, with the top level when it is not the architecture's own (``N1 (svm_literal)``)."""
+    own = ARCHITECTURES[report.arch].hdl_toplevel
+    return report.arch if report.top == own else f"{report.arch} ({report.top})"
+
+
 def _goals(reports: Sequence[AreaReport]) -> list[str]:
     lines = []
     for r in reports:
         if r.arch in PAPER_AREA:
             paper = PAPER_AREA[r.arch][0]
             verdict = "met" if r.luts < paper else "NOT met"
-            lines.append(f"- {r.arch}: {r.luts} LUTs < the paper's {paper}: {verdict}")
+            lines.append(f"- {_label(r)}: {r.luts} LUTs < the paper's {paper}: {verdict}")
         elif r.arch == "ROM":
             verdict = "met" if r.luts < ROM_LUT_GOAL and r.dsp48 == 0 else "NOT met"
             lines.append(f"- ROM: {r.luts} LUTs < {ROM_LUT_GOAL} (and no DSP48): {verdict}")
@@ -704,13 +734,22 @@ def area_markdown(
         + (f"; {r.pmux_defaults_restored} pmux default(s) restored" if r.pmux_defaults_restored else "")
         for r in reports
     )
-    netlists = "\n## Netlist simulation\n\n" + (
-        "The synthesised netlists (Yosys' Xilinx cell models) driven through the 512 windows back to back "
-        "(`harness synth --simulate` runs them; the results are cached with the synthesis):\n\n"
-        + "\n".join(netlist_summary(c) for c in checks)
-        + "\n"
-        if checks
-        else "Not simulated yet: `harness synth --simulate` drives each netlist through the 512 windows.\n"
+    netlists = (
+        "\n## Netlist simulation\n\n"
+        + (
+            "The synthesised netlists (Yosys' Xilinx cell models) driven through the 512 windows back to back "
+            "(`harness synth --simulate` runs them; the results are cached with the synthesis):\n\n"
+            + "\n".join(netlist_summary(c) for c in checks)
+            + "\n"
+            if checks
+            else "Not simulated yet: `harness synth --simulate` drives each netlist through the 512 windows.\n"
+        )
+        + (
+            "\nThe paper-literal datapath's netlists are not simulated yet (its testbench must first write the "
+            "model through the core's write port); its RTL is checked on the 512 windows by cocotb.\n"
+            if any(r.top == LITERAL_TOP for r in reports)
+            else ""
+        )
     )
     return (
         "# FPGA area of the classifier architectures (Yosys estimate, Xilinx 7-series)\n\n"
@@ -720,8 +759,13 @@ def area_markdown(
         "LUTs = LUT1..LUT6, FFs = FDRE/FDSE/FDCE/FDPE, BRAM in 36 Kb tiles. INV cells are counted apart: on the "
         "device each is at most a LUT1, and Vivado usually folds them into neighbouring LUTs. I/O buffers are not "
         "counted. The paper's figures are Vivado 2019.1 on ZYNQ-7, static design without DPR, 18-bit fixed point; "
-        "ours are Yosys' estimates, and the datapath exploits binary inputs (a squared difference is an XOR, "
-        "the adder a popcount), so the ratio compares designs more than tools.\n\n"
+        "ours are Yosys' estimates. Two datapath families: the binary one (`svm_core`, the rows N1, N3, N9) "
+        "exploits binary inputs (a squared difference is an XOR, the adder a popcount, the model folded into "
+        "its constants), so its ratio compares designs more than tools; the paper-literal one (`svm_literal`, "
+        f"the rows marked so) has the paper's 18-bit subtract and square per dimension, a width per dimension, "
+        f"an EXP table and the alpha multiply, with memories for {DEFAULT_MAX_SV} support vectors written at run "
+        "time (its area does not depend on the model), and is the one to compare with the paper's figures. "
+        "Cycles per window are the formulas the cosimulation tests check exactly.\n\n"
         f"Tools: {versions}. Model {first.model_hash if first else '-'}. {versions_note()}\n\n"
         f"{table.to_markdown()}\n"
         "## Goals\n\n" + "\n".join(_goals(reports)) + "\n\n"
@@ -744,6 +788,10 @@ def area_page(
     for name in names:
         report(f"synthesising {name}")
         reports.append(synthesize(name, use_cache=not force))
+    for name in names:
+        if get_architecture(name).neurons:
+            report(f"synthesising {name} (paper-literal datapath)")
+            reports.append(literal_area(name, use_cache=not force))
     checks = []
     for name in names:
         report(f"simulating the {name} netlist")
