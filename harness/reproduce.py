@@ -61,6 +61,7 @@ HARDWARE_SCENARIO = "default"
 # whether one early fix was accepted (about 40 runs of 1 to 2 CPU-minutes).
 CANONICAL_SWEEPS = (
     "default-seeds",
+    "outage-imu",
     "cross-date-brandenburg-seeds",
     "cross-date-idaho-seeds",
     "cross-date-alaska-seeds",
