@@ -7,9 +7,10 @@ detector itself, i.e. Otsu's level from the compiled histogram then
 :func:`harness.vision.bitplanes.apply_truth_table_above`) and the per-pixel table look-up it
 replaced (:func:`harness.vision.windows.apply_truth_table`), each from the binary image and from
 gray (Otsu included). Every path runs on one thread; ``cv2.Canny`` runs with OpenCV's default
-threads (``cv2.getNumThreads()``, printed). The bandwidth fraction is the time the bytes read and written (the input
-image and the edge image, one byte a pixel) would take at this machine's copy bandwidth, measured
-here with a large numpy copy, over the time taken: 1.0 would be a memory-bound edge map.
+threads (``cv2.getNumThreads()``, printed). The bandwidth fraction is the time the bytes read and
+written (the input image and the edge image, one byte a pixel) would take at this machine's copy
+bandwidth for that many bytes (a numpy copy of one frame's size, so from the cache level the frame
+lives in), over the time taken: 1.0 would be an edge map as fast as copying the frame.
 
 Run with ``make bench``. Prints ratios (peer time / our time); nothing here is asserted.
 """
@@ -41,7 +42,6 @@ from harness.vision.windows import apply_truth_table, windows_of
 PAPER_FPGA_512_S = 0.29  # N#9 without DPR, 512x512 at 20 MHz (the paper)
 PREDICT_SAMPLE = 400
 REPEATS = 30  # timed calls per frame  # windows timed one by one for the naive per-window predict
-COPY_BYTES = 256 * 2**20  # the array copied to measure memory bandwidth
 
 
 def best_time(fn: Callable[[], object], repeats: int) -> float:
@@ -65,11 +65,12 @@ def sklearn_svr() -> SVR:
     )
 
 
-def copy_bandwidth() -> float:
-    """Memory copy bandwidth (bytes read + written per second) of a large numpy copy, median of 5."""
-    src = np.ones(COPY_BYTES, np.uint8)
+def copy_bandwidth(n_bytes: int) -> float:
+    """Copy bandwidth (bytes read + written per second) of a numpy copy of ``n_bytes``, the size of
+    one frame: from whichever cache level a frame and its edge image live in, as the edge map does."""
+    src = np.ones(n_bytes, np.uint8)
     dst = np.empty_like(src)
-    return 2 * COPY_BYTES / best_time(lambda: np.copyto(dst, src), 5)
+    return 2 * n_bytes / best_time(lambda: np.copyto(dst, src), 200)
 
 
 def edge_benchmark(frames: dict[str, list[np.ndarray]]) -> tuple[Table, Table]:
@@ -78,7 +79,6 @@ def edge_benchmark(frames: dict[str, list[np.ndarray]]) -> tuple[Table, Table]:
     assert isinstance(ours, WindowDetector)
     canny, sobel = make_detector("canny"), make_detector("sobel")
     svr = sklearn_svr()
-    bandwidth = copy_bandwidth()
     rows, fast_rows = [], []
     for size, images in frames.items():
         gray = images[0]
@@ -120,13 +120,15 @@ def edge_benchmark(frames: dict[str, list[np.ndarray]]) -> tuple[Table, Table]:
         if size == "512x512":
             rows.append((size, "paper's FPGA, N#9 without DPR at 20 MHz", f"{PAPER_FPGA_512_S * 1e3:.1f}",
                          f"{PAPER_FPGA_512_S / t_ours:.0f}x", f"{PAPER_FPGA_512_S / t_packed:.0f}x"))  # fmt: skip
+        bandwidth = copy_bandwidth(gray.size)
         memory_bound_s = 2 * gray.size / bandwidth  # one byte a pixel in, one out
         for name, t, before in (("from binary", t_packed, t_table), ("from gray, Otsu included", t_ours, t_table_gray)):
             fast_rows.append((size, name, f"{t * 1e3:.3f}", f"{t_cv_canny * 1e3:.3f}", f"{t_cv_canny / t:.1f}x",
-                              f"{t_cv_canny / before:.1f}x", f"{memory_bound_s / t:.2f}"))  # fmt: skip
+                              f"{t_cv_canny / before:.1f}x", f"{bandwidth / 1e9:.1f}",
+                              f"{memory_bound_s / t:.2f}"))  # fmt: skip
     headers = ("frame", "edge map", "ms per frame", "vs ours from gray", "vs ours from binary")
     fast_headers = ("frame", "svr-float edge map", "ms per frame", "cv2.Canny ms", "Canny / ours",
-                    "Canny / before", f"bandwidth fraction (copy {bandwidth / 1e9:.1f} GB/s)")  # fmt: skip
+                    "Canny / before", "frame copy GB/s", "bandwidth fraction")  # fmt: skip
     return Table.build(headers, rows), Table.build(fast_headers, fast_rows)
 
 

@@ -106,11 +106,24 @@ def test_tiny_and_unusual_inputs() -> None:
     assert np.array_equal(apply_truth_table_packed(binary, table.astype(np.int64)), expected)
 
 
+def test_any_nonzero_value_is_one_in_every_dtype() -> None:
+    """Binary images of other dtypes are read as nonzero = 1: int64 with 2 and -1, float64 with 0.5."""
+    table = TABLES["random-3"]
+    rng = np.random.default_rng(12)
+    binary = rng.integers(0, 2, (23, 70)).astype(np.uint8)
+    expected = apply_truth_table(binary, table)
+    scaled = binary.astype(np.int64) * rng.choice([2, -1, 7], binary.shape)
+    np.testing.assert_array_equal(apply_truth_table_packed(scaled, table), expected)
+    np.testing.assert_array_equal(apply_truth_table_packed(binary * 0.5, table), expected)
+
+
 def test_table_contract_is_enforced() -> None:
     with pytest.raises(ValueError, match="512 entries"):
         apply_truth_table_packed(np.zeros((4, 4), np.uint8), np.zeros(256, np.uint8))
     with pytest.raises(ValueError, match="only 0 and 1"):
         compile_truth_table(np.full(N_PATTERNS, 2, np.uint8))
+    with pytest.raises(ValueError, match=r"512 entries, got shape \(256,\)"):
+        compile_truth_table(np.zeros(256, np.uint8))
     table = TABLES["shipped"]
     with pytest.raises(ValueError, match="2-D uint8"):
         apply_truth_table_above(np.zeros((4, 4), np.float32), 0, table)
