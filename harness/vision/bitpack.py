@@ -28,6 +28,12 @@ def _is_byte_row(row: types.Type) -> bool:
     return isinstance(row, types.Array) and row.dtype == types.uint8 and row.ndim == 1 and row.layout == "C"
 
 
+def _chunk_pointer(context, builder, signature, args):
+    """The ``<64 x i8>*`` at ``row[start]`` (the intrinsics' first two arguments)."""
+    data = context.make_array(signature.args[0])(context, builder, args[0]).data
+    return builder.bitcast(builder.gep(data, [args[1]]), _BYTES.as_pointer())
+
+
 @intrinsic
 def _chunk_above(typingctx, row, start, level):
     """uint64 whose bit k is ``row[start + k] > level``, for k in 0..63 (one vector compare)."""
@@ -35,8 +41,7 @@ def _chunk_above(typingctx, row, start, level):
         return None
 
     def codegen(context, builder, signature, args):
-        data = context.make_array(signature.args[0])(context, builder, args[0]).data
-        chunk = builder.load(builder.bitcast(builder.gep(data, [args[1]]), _BYTES.as_pointer()), align=1)
+        chunk = builder.load(_chunk_pointer(context, builder, signature, args), align=1)
         undefined = ir.Constant(_BYTES, ir.Undefined)
         lane0 = builder.insert_element(undefined, builder.trunc(args[2], ir.IntType(8)), ir.Constant(ir.IntType(32), 0))
         splat = builder.shuffle_vector(
@@ -54,8 +59,7 @@ def _store_chunk(typingctx, row, start, word):
         return None
 
     def codegen(context, builder, signature, args):
-        data = context.make_array(signature.args[0])(context, builder, args[0]).data
-        target = builder.bitcast(builder.gep(data, [args[1]]), _BYTES.as_pointer())
+        target = _chunk_pointer(context, builder, signature, args)
         builder.store(builder.zext(builder.bitcast(args[2], _LANES), _BYTES), target, align=1)
         return context.get_dummy_value()
 
