@@ -256,14 +256,15 @@ def run_mission(scenario: Scenario, progress: Progress | None = None, workers: i
         with clock.stage("matching grid"):
             grid = matching_grid(sortie)
 
-        def reference(use_gnss: bool) -> Task[tuple[NavRun, dict[str, float]]]:
-            def task(_: Report | None) -> tuple[NavRun, dict[str, float]]:
-                own = StageClock()
-                with own.stage("fusion INS + GNSS" if use_gnss else "fusion INS only"):
-                    run = run_reference(scenario, traj, sensors, use_gnss=use_gnss)
-                return run, own.seconds
+        # first, since every vision run tests its fixes against it (solution separation)
+        with clock.stage("fusion INS + GNSS"):
+            with_gnss = run_reference(scenario, traj, sensors, use_gnss=True)
 
-            return task
+        def ins_only(_: Report | None) -> tuple[NavRun, dict[str, float]]:
+            own = StageClock()
+            with own.stage("fusion INS only"):
+                run = run_reference(scenario, traj, sensors, use_gnss=False)
+            return run, own.seconds
 
         def vision(spec: PipelineSpec) -> Task[tuple[NavRun, dict[str, float]]]:
             def task(report: Report | None) -> tuple[NavRun, dict[str, float]]:
@@ -289,15 +290,16 @@ def run_mission(scenario: Scenario, progress: Progress | None = None, workers: i
                         sortie.frames,
                         spec.latency_s,
                         spec.timing,
+                        with_gnss.solution,
                         stage_progress(report, f"vision {spec.name}"),
                     )
                 return run, own.seconds
 
             return task
 
-        tasks = [reference(False), reference(True), *(vision(spec) for spec in pipelines)]
+        tasks = [ins_only, *(vision(spec) for spec in pipelines)]
         outcomes = run_tasks(tasks, workers, progress)
-        runs = [run for run, _ in outcomes]
+        runs = [outcomes[0][0], with_gnss, *(run for run, _ in outcomes[1:])]
         for _, seconds in outcomes:
             clock.seconds.update(seconds)
     return MissionResult(

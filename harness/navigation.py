@@ -40,7 +40,7 @@ from harness.sensors.gnss.receiver import GnssEpoch
 from harness.sensors.gnss.setup import receiver_inputs, simulate_gnss
 from harness.sensors.imu import ImuData, simulate_imu
 from harness.vision.avl import AvlFix, AvlPipeline
-from harness.vision.integrity import HPL_99_FACTOR, FixCorroborator
+from harness.vision.integrity import HPL_99_FACTOR, FixCorroborator, SolutionSeparation
 
 __all__ = [
     "Sensors",
@@ -50,6 +50,7 @@ __all__ = [
     "gnss_measurements",
     "run_reference",
     "run_vision",
+    "vision_free_separation",
     "horizontal_errors_m",
     "frame_windows",
     "vision_measurement",
@@ -127,9 +128,9 @@ def gnss_measurements(epochs: list[GnssEpoch]) -> list[Measurement]:
 
 @dataclass(frozen=True)
 class FixDecision:
-    """What became of one frame's fix: ``stage`` that decided ("frame", "matcher", "corroboration" or
-    "filter"), whether the filter ``used`` it, and the reason ("" for a fix the filter applied after its
-    gate, else the matcher's, the corroboration's or the filter's reason, e.g. "gated (NIS ...)").
+    """What became of one frame's fix: ``stage`` that decided ("frame", "matcher", "separation",
+    "corroboration" or "filter"), whether the filter ``used`` it, and the reason ("" for a fix the
+    filter applied after its gate, else the reason of the stage that refused it, e.g. "gated (NIS ...)").
     ``pose_used``: the estimated pose the fix was computed with (at its capture time)."""
 
     index: int
@@ -258,9 +259,14 @@ def run_vision(
     frames: list[CameraFrame],
     latency_s: float,
     timing: str,
+    vision_free: NavSolution,
     progress: Callable[[int, int], None] | None = None,
 ) -> NavRun:
     """INS + GNSS + visual fixes from ``pipeline``, closed loop through the filter's own estimate.
+
+    Fixes are tested first against ``vision_free``, the INS + GNSS solution of the same sensor records
+    (:class:`~harness.vision.integrity.SolutionSeparation`), then for consistency with each other
+    (:class:`~harness.vision.integrity.FixCorroborator`), then by the filter's own gate.
 
     The pipeline runs on one core that takes ``latency_s`` per frame (``timing.busy_core``): a frame
     captured while it is busy is dropped ("core busy"), or waits its turn (its fix is that much older
@@ -279,6 +285,7 @@ def run_vision(
     registration = registration_sigma_m(scenario.map, pipeline.tile)
     grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
+    separation = vision_free_separation(vision_free, pipeline.enu)
     every = scenario.output.rerun_every
     arrivals = core_schedule(np.array([f.t_s for f in frames]), latency_s, scenario.timing.busy_core)
     for i, frame in enumerate(frames):
@@ -304,23 +311,29 @@ def run_vision(
             tau = matcher_correlation_s(footprint, float(np.hypot(*estimate.pose.v_ned_mps[0:2])))
             # the filter's 99 % gate wider than the matcher's exclusion radius: a wrong peak would pass it
             capture = HPL_99_FACTOR * predicted_sigma > exclusion_m
-            corroborated, why = corroborator.check(
-                fix.t_capture_s,
-                north_east,
-                fix.covariance_m2[::-1, ::-1],
-                estimate.pose.v_ned_mps[0:2],
-                estimate.cov[3:5, 3:5],
-                1.0 - MATCHER_WHITE_FRACTION,
-                tau,
-                min_separation_m=0.5 * footprint if capture else 0.0,
-                peak_ratio=fix.peak_ratio,
-                min_peak_ratio=scenario.pipelines.capture_peak_ratio if capture else 1.0,
-            )
-            if corroborated:
+            # what else moves a fix off the true position: the map's registration, the attitude used
+            elsewhere = np.eye(2) * (registration**2 + _attitude_ground_sigma_m(estimate) ** 2)
+            stage = "separation"
+            passed, why = separation.check(fix.t_capture_s, north_east, fix.covariance_m2[::-1, ::-1], elsewhere)
+            if passed:
+                stage = "corroboration"
+                passed, why = corroborator.check(
+                    fix.t_capture_s,
+                    north_east,
+                    fix.covariance_m2[::-1, ::-1],
+                    estimate.pose.v_ned_mps[0:2],
+                    estimate.cov[3:5, 3:5],
+                    1.0 - MATCHER_WHITE_FRACTION,
+                    tau,
+                    min_separation_m=0.5 * footprint if capture else 0.0,
+                    peak_ratio=fix.peak_ratio,
+                    min_peak_ratio=scenario.pipelines.capture_peak_ratio if capture else 1.0,
+                )
+            if passed:
                 flt.add(vision_measurement(fix, age, rays, estimate.pose.rpy_rad, registration, tau))
                 pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)
             else:
-                pending[fix.index] = FixDecision(fix.index, "corroboration", False, why, estimate.pose)
+                pending[fix.index] = FixDecision(fix.index, stage, False, why, estimate.pose)
         if progress is not None:
             progress(i + 1, len(frames))
     flt.advance_to(flt.end_s)
@@ -337,11 +350,24 @@ def run_vision(
 
 def _predicted_fix_sigma_m(estimate: Estimate, registration_sigma_m: float) -> float:
     """1-sigma uncertainty (m) of where the next fix should land, which sizes the search window: the
-    horizontal position, the map's registration, and the ground motion of a roll/pitch error at the
-    estimated height (the largest eigenvalues of each block; the camera looks down)."""
-    tilt = float(np.sqrt(max(np.linalg.eigvalsh(estimate.cov[6:8, 6:8])[-1], 0.0)))
-    ground = max(estimate.pose.alt_m, 0.0) * tilt
+    horizontal position, the map's registration, and the ground motion of a roll/pitch error (the
+    largest eigenvalue of the position block)."""
+    ground = _attitude_ground_sigma_m(estimate)
     return math.sqrt(estimate.horizontal_sigma_m**2 + registration_sigma_m**2 + ground**2)
+
+
+def _attitude_ground_sigma_m(estimate: Estimate) -> float:
+    """1-sigma ground motion (m) of the estimated roll/pitch error at the estimated height: the largest
+    eigenvalue of the tilt block times the height (the camera looks down)."""
+    tilt = float(np.sqrt(max(np.linalg.eigvalsh(estimate.cov[6:8, 6:8])[-1], 0.0)))
+    return max(estimate.pose.alt_m, 0.0) * tilt
+
+
+def vision_free_separation(solution: NavSolution, enu: EnuFrame) -> SolutionSeparation:
+    """``solution`` (INS + GNSS, no vision) as the reference of the fixes' solution separation, in the
+    local north/east (m) of ``enu`` on the ellipsoid, as the fixes are."""
+    ground = enu.from_geodetic(solution.lat_rad, solution.lon_rad, np.zeros(len(solution)))
+    return SolutionSeparation(solution.t_s, ground[:, 1::-1].copy(), solution.pos_cov[:, 0:2, 0:2].copy())
 
 
 def _fix_north_east(pipeline: AvlPipeline, fix: AvlFix) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Integrity of visual fixes: fix-to-fix corroboration, the attitude offset of a perfect fix, protection levels."""
+"""Integrity of visual fixes: solution separation, fix-to-fix corroboration, the attitude offset of a perfect
+fix, protection levels."""
 
 from __future__ import annotations
 
@@ -8,13 +9,17 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from harness.navigation import HOVER_SPEED_MPS, matcher_correlation_s
+from harness.fusion.ekf import NavSolution
+from harness.geo.frames import EnuFrame
+from harness.navigation import HOVER_SPEED_MPS, matcher_correlation_s, vision_free_separation
 from harness.sensors.camera import rotation_body_to_ned
 from harness.vision.integrity import (
     CHI2_2_99,
     HPL_99_FACTOR,
+    SEPARATION_PROBABILITY,
     CorroborationConfig,
     FixCorroborator,
+    SolutionSeparation,
     attitude_offset_ne_m,
     protection_levels_m,
 )
@@ -176,3 +181,59 @@ def test_a_consistent_fix_whose_peak_does_not_stand_out_is_refused_but_still_cor
     assert c.check(22.5, np.array([22.5, 0.0]), R, slow, P_V, 0.0, 1.0, 10.0, 2.0, 1.5) == (True, "")
     _, (ok, why) = flown(1.0)
     assert ok, why
+
+
+def _separation() -> SolutionSeparation:
+    """A vision-free solution at 0, 1, 2 s: at (0, 0), (10, 0), (20, 0) m north, east; sigma 3, 5, 30 m."""
+    t = np.array([0.0, 1.0, 2.0])
+    ne = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]])
+    cov = np.array([np.eye(2) * s**2 for s in (3.0, 5.0, 30.0)])
+    return SolutionSeparation(t, ne, cov)
+
+
+def test_separation_gate_is_the_chi_square_quantile_on_the_summed_covariances() -> None:
+    sep = _separation()
+    assert sep.gate == pytest.approx(chi2.ppf(SEPARATION_PROBABILITY, 2)) == pytest.approx(13.8155, abs=1e-4)
+    # at t = 1.5 s the latest output is t = 1 s: (10, 0) m, sigma 5 m; fix sigma 2 m, other 1 m: S = 30 m^2 per axis
+    radius = math.sqrt(sep.gate * 30.0)
+    other = np.eye(2) * 1.0
+    ok, why = sep.check(1.5, np.array([10.0, 0.0]) + 0.99 * radius * np.array([0.6, 0.8]), R, other)
+    assert ok and why == ""
+    ok, why = sep.check(1.5, np.array([10.0, 0.0]) + 1.01 * radius * np.array([0.6, 0.8]), R, other)
+    assert not ok
+    assert why == f"separated from the vision-free solution (d^2 {1.01**2 * sep.gate:.3g} > {sep.gate:.3g})"
+
+
+def test_separation_uses_the_latest_output_at_or_before_the_capture_time_never_a_later_one() -> None:
+    sep = _separation()
+    fix = np.array([10.0, 0.0])
+    # at 1.99 s the reference is still the 1 s output (sigma 5 m): a fix 40 m from it is far beyond the gate,
+    # although the 2 s output (sigma 30 m) would pass it
+    assert not sep.check(1.99, fix + np.array([40.0, 0.0]), R, np.zeros((2, 2)))[0]
+    assert sep.check(2.0, fix + np.array([40.0, 0.0]), R, np.zeros((2, 2)))[0]
+    assert sep.check(1.0, fix, R, np.zeros((2, 2)))[0]
+
+
+def test_separation_passes_fixes_before_the_first_output_and_checks_its_arrays() -> None:
+    sep = _separation()
+    assert sep.check(-0.5, np.array([1e6, 1e6]), R, np.zeros((2, 2))) == (True, "")
+    with pytest.raises(ValueError, match="arrays"):
+        SolutionSeparation(sep.t_s, sep.ne_m[:2], sep.cov_ne_m2)
+    with pytest.raises(ValueError, match="probability"):
+        SolutionSeparation(sep.t_s, sep.ne_m, sep.cov_ne_m2, probability=1.0)
+
+
+def test_vision_free_separation_is_the_solution_in_local_north_east_with_its_horizontal_covariance() -> None:
+    enu = EnuFrame(math.radians(-8.42), math.radians(-74.55))
+    # 300 m north and 400 m east of the origin, on the ellipsoid as the fixes are, at 1000 m height
+    lat, lon, _ = enu.to_geodetic(np.array([[0.0, 0.0, 0.0], [400.0, 300.0, 0.0]]))
+    cov = np.zeros((2, 15, 15))
+    cov[:, 0:3, 0:3] = np.array([[4.0, 1.0, 7.0], [1.0, 9.0, 7.0], [7.0, 7.0, 50.0]])  # NED m^2
+    zeros = np.zeros((2, 3))
+    solution = NavSolution(
+        np.array([0.0, 0.1]), lat, lon, np.full(2, 1000.0), zeros, zeros, zeros, zeros, cov, (), np.nan
+    )
+    sep = vision_free_separation(solution, enu)
+    np.testing.assert_allclose(sep.ne_m, [[0.0, 0.0], [300.0, 400.0]], atol=1e-6)
+    np.testing.assert_array_equal(sep.cov_ne_m2[1], [[4.0, 1.0], [1.0, 9.0]])
+    np.testing.assert_array_equal(sep.t_s, solution.t_s)

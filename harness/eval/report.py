@@ -168,7 +168,8 @@ def _reason_category(reason: str) -> str:
 
 def fix_outcome_table(errors: list[RunErrors]) -> Table:
     """Per vision run: how many frames ended at each stage and why (skipped frames, matcher rejections,
-    corroboration, the filter's gate), with the wrong fixes (> WRONG_FIX_PX grid px) in each."""
+    separation from the vision-free solution, corroboration, the filter's gate), with the wrong fixes
+    (> WRONG_FIX_PX grid px) in each."""
     rows = []
     for e in errors:
         if not e.run.fixes:
@@ -186,7 +187,7 @@ def fix_outcome_table(errors: list[RunErrors]) -> Table:
     return Table.build(("pipeline", "decided by", "outcome", "frames", f"of them >{WRONG_FIX_PX:g} px off"), rows)
 
 
-_STAGES = ("frame", "matcher", "corroboration", "filter")
+_STAGES = ("frame", "matcher", "separation", "corroboration", "filter")
 
 
 def _imu_label(scenario: Scenario) -> str:

@@ -37,6 +37,23 @@ one else can judge it: over the matcher-accepted fixes of the real cross-date sc
 every pipeline, session 6), the share more than 3 grid px off was 23 % at peak ratios 1.2-1.3, 16 %
 at 1.3-1.5, 3.8 % at 1.5-2, 1.2 % at 2-3 and 0.6 % above 3.
 
+*Solution separation* (:class:`SolutionSeparation`): a fix must also agree with the solution
+of the same sensors without vision (INS + barometer + GNSS, run alongside), the way RAIM's solution
+separation compares the full-set and the subset solutions. With ``p_0`` and ``P_0`` that solution's
+horizontal position and covariance at the fix's capture time (its real-time output, so only what had
+arrived by then), ``z`` and ``R`` the fix and its covariance and ``V`` what else moves a fix off the
+true position (map registration, the ground motion of the attitude error the fix was computed
+with)::
+
+    d = z - p_0,   d^T (P_0 + R + V)^-1 d <= chi2_2(SEPARATION_PROBABILITY) = 13.82
+
+The vision-free solution never sees a fix, so no run of wrong fixes can move the bound; its
+covariance grows with the outage, so the test rejects only what is wrong beyond doubt. It is the
+guard against capture: measured on the Ucayali scenario over 8 seeds (session 8), the Sobel
+pipeline's fixes it rejected were 91 % more than 3 grid px off (median 469 m), and on one seed the
+end of the outage went from 433 m off to 189 m (INS + GNSS: 55 m). It cannot help where a wrong fix
+lies inside the vision-free bound: on the Alaska scenario it rejected nothing.
+
 *Integrity figures* of a navigation run against the truth (:func:`protection_levels_m`): the 99 %
 horizontal protection level ``HPL = 3.035 sqrt(lambda_max(P_h))`` (3.035 = sqrt(chi2_2(0.99))); an
 epoch is *misleading* when the true horizontal error exceeds it.
@@ -61,8 +78,10 @@ __all__ = [
     "CHI2_2_99",
     "HPL_99_FACTOR",
     "WRONG_FIX_PX",
+    "SEPARATION_PROBABILITY",
     "CorroborationConfig",
     "FixCorroborator",
+    "SolutionSeparation",
     "protection_levels_m",
     "mahalanobis2",
     "attitude_offset_ne_m",
@@ -72,6 +91,7 @@ CHI2_2_95 = float(chi2.ppf(0.95, 2))  # 5.991: the 95 % ellipse of a 2-D Gaussia
 CHI2_2_99 = float(chi2.ppf(0.99, 2))  # 9.210
 HPL_99_FACTOR = math.sqrt(CHI2_2_99)  # 3.035
 WRONG_FIX_PX = 3.0  # a used fix further than this many matching-grid pixels from the truth is wrong
+SEPARATION_PROBABILITY = 0.999  # chi-square gate of a fix against the vision-free solution (13.82, 2 dof)
 
 
 def mahalanobis2(error: np.ndarray, cov: np.ndarray) -> float:
@@ -233,3 +253,43 @@ class FixCorroborator:
                 )
             return False, f"uncorroborated (no other fix in the last {window:g} s)"
         return False, f"inconsistent with the inertial motion since earlier fixes (d^2 {best:.3g} > {self._gate:.3g})"
+
+
+@dataclass(frozen=True)
+class SolutionSeparation:
+    """The vision-free solution's real-time output that fixes are tested against (see the module doc).
+
+    ``t_s`` (K,) output times (s, increasing); ``ne_m`` (K, 2) horizontal position (north, east, m, in
+    the frame of the fixes); ``cov_ne_m2`` (K, 2, 2) its covariance."""
+
+    t_s: np.ndarray
+    ne_m: np.ndarray
+    cov_ne_m2: np.ndarray
+    probability: float = SEPARATION_PROBABILITY
+
+    def __post_init__(self) -> None:
+        k = self.t_s.shape[0]
+        if self.ne_m.shape != (k, 2) or self.cov_ne_m2.shape != (k, 2, 2):
+            raise ValueError(
+                f"need (K,), (K, 2), (K, 2, 2) arrays; got {self.t_s.shape}, {self.ne_m.shape}, {self.cov_ne_m2.shape}"
+            )
+        if not 0.0 < self.probability < 1.0:
+            raise ValueError(f"separation probability must be in (0, 1), got {self.probability}")
+
+    @property
+    def gate(self) -> float:
+        """The chi-square bound of ``d^T S^-1 d`` (2 dof)."""
+        return float(chi2.ppf(self.probability, 2))
+
+    def check(self, t_s: float, z_ne_m: np.ndarray, cov_ne_m2: np.ndarray, other_m2: np.ndarray) -> tuple[bool, str]:
+        """Whether a fix (capture time s, north/east m, covariance m^2) agrees with the vision-free
+        solution's latest output at or before ``t_s``, with ``other_m2`` (2, 2) the covariance of what
+        else moves the fix (m^2); (agrees, reason when not). Before the first output it agrees."""
+        i = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
+        if i < 0:
+            return True, ""
+        d = np.asarray(z_ne_m, dtype=float) - self.ne_m[i]
+        d2 = mahalanobis2(d, self.cov_ne_m2[i] + cov_ne_m2 + other_m2)
+        if d2 <= self.gate:
+            return True, ""
+        return False, f"separated from the vision-free solution (d^2 {d2:.3g} > {self.gate:.3g})"
