@@ -55,8 +55,7 @@ ACCURACY_SCENARIOS = (
     "cross-date-ucayali",
 )
 HARDWARE_SCENARIO = "default"
-# The shipped grid sweep outage-imu (6 cells x 3 seeds, about 40 CPU-minutes) is not here yet: its page
-# has not been generated and committed; `harness sweep outage-imu` runs it.
+# outage-imu is a grid (6 cells x 3 seeds, about 40 CPU-minutes).
 # The integrity goal on real imagery is read over seeds: one seed's end-of-outage error hangs on
 # whether one early fix was accepted (about 40 runs of 1 to 2 CPU-minutes).
 CANONICAL_SWEEPS = (
