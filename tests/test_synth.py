@@ -7,6 +7,7 @@ simulations of N1 and N3 (a Verilator build each, 10-25 s) are, and still run by
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -31,6 +32,7 @@ from harness.hw.synth import (
     parse_stat,
     restore_pmux_defaults,
     simulate_netlist,
+    split_memory_inits,
     synthesize,
 )
 from harness.hw.timing import ARCHITECTURES
@@ -168,6 +170,25 @@ def _fake_report(arch: str, luts: int, dsp48: int = 0, top: str | None = None) -
         yosys_script="",
         pmux_defaults_restored=0,
     )
+
+
+def _memory(name: str, words: list[str]) -> str:
+    """A memory with its initial contents as GHDL 2.0's Verilog writer puts them: one block, top word first."""
+    body = "".join(f"    {name}[{i}] = 3'b{w};\n" for i, w in reversed(list(enumerate(words))))
+    return f"  reg [2:0] {name}[{len(words) - 1}:0] ; // memory\n  initial begin\n{body}    end\n"
+
+
+def test_split_memory_inits_keeps_every_assignment_in_order() -> None:
+    big = [f"{i % 8:03b}" for i in range(10)]
+    small = ["101", "010"]
+    verilog = "module m;\n" + _memory("big", big) + "  assign x = 1'b0;\n" + _memory("small", small) + "endmodule\n"
+    split, count = split_memory_inits(verilog, chunk=4)
+    assert count == 1  # the small memory fits one block and is left alone
+    assert split.count("initial begin") == 3 + 1 and split.count("    end\n") == 3 + 1
+    assignment = re.compile(r"^    (\w+\[\d+\] = .*)$", re.MULTILINE)
+    assert assignment.findall(split) == assignment.findall(verilog)
+    assert split.replace("    end\n  initial begin\n", "") == verilog
+    assert split_memory_inits(split, chunk=4) == (split, 0)
 
 
 def test_area_table_and_goals_without_tools() -> None:

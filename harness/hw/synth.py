@@ -13,6 +13,12 @@ GHDL 2.0's Verilog writer drops the default input of its ``pmux`` cells (a ``cas
 :func:`restore_pmux_defaults` puts them back from GHDL's VHDL netlist of the same design, which
 keeps them; newer GHDL writes the default itself and the patch does nothing.
 
+GHDL writes a memory's initial contents as one ``initial`` block of one assignment per word, which
+Yosys 0.23 reads in time growing faster than the block (14 s of a 45 s synthesis of
+``svm_literal``, with its 4096-word EXP table); :func:`split_memory_inits` cuts such blocks into
+blocks of :data:`MEMORY_INIT_CHUNK` words, the same assignments in the same order (Yosys 0.23 writes
+the same netlist, byte for byte, for every design the tests synthesise).
+
 Reports are cached as JSON under ``harness.geo.source.cache_dir() / "synth"``, keyed by the
 contents of the HDL sources, the architecture, top level and generics, the tool versions and the
 Yosys script; the tools run in a temporary folder there. :func:`area_table` puts the reports next to
@@ -57,6 +63,8 @@ __all__ = [
     "tool_versions",
     "parse_stat",
     "restore_pmux_defaults",
+    "split_memory_inits",
+    "MEMORY_INIT_CHUNK",
     "NetlistCheck",
     "simulate_netlist",
     "area_table",
@@ -304,6 +312,37 @@ def restore_pmux_defaults(verilog: str, vhdl: str) -> tuple[str, int]:
     return _PMUX_VERILOG_RE.sub(patch, verilog), patched
 
 
+MEMORY_INIT_CHUNK = 64  # words per initial block after split_memory_inits
+_MEMORY_INIT_RE = re.compile(
+    r"^(?P<decl>  reg \[\d+:0\] (?P<name>\w+)\[\d+:0\] ; // memory\n)"
+    r"  initial begin\n(?P<body>(?:    (?P=name)\[\d+\] = \d+'b[01xz]+;\n)+)    end\n",
+    re.MULTILINE,
+)
+
+
+def split_memory_inits(verilog: str, chunk: int = MEMORY_INIT_CHUNK) -> tuple[str, int]:
+    """Cut GHDL's memory-initialisation blocks (``initial begin mem[i] = ...; ... end`` after the
+    memory's declaration) into blocks of at most ``chunk`` assignments, in the same order.
+
+    Returns the Verilog and the number of blocks that were cut. Yosys reads a block of n words in
+    time growing faster than n; the blocks mean the same initial contents and give the same netlist.
+    """
+    split = 0
+
+    def cut(match: re.Match[str]) -> str:
+        nonlocal split
+        lines = match.group("body").splitlines(keepends=True)
+        if len(lines) <= chunk:
+            return match.group(0)
+        split += 1
+        blocks = (
+            "  initial begin\n" + "".join(lines[i : i + chunk]) + "    end\n" for i in range(0, len(lines), chunk)
+        )
+        return match.group("decl") + "".join(blocks)
+
+    return _MEMORY_INIT_RE.sub(cut, verilog), split
+
+
 def _package_model_hash() -> str:
     found = re.search(r'MODEL_HASH_c\s*:\s*string\s*:=\s*"(\w+)"', MODEL_PACKAGE_PATH.read_text(encoding="utf-8"))
     return found.group(1) if found else "unknown"
@@ -412,6 +451,7 @@ def synthesize(
         verilog = _run([*synth, "--out=verilog", unit], what, work).stdout
         vhdl = _run([*synth, "--out=vhdl", unit], what, work).stdout
         verilog, patched = restore_pmux_defaults(verilog, vhdl)
+        verilog, _ = split_memory_inits(verilog)
         (work / "design.v").write_text(verilog, encoding="utf-8")
         ghdl_s = time.perf_counter() - start
         start = time.perf_counter()
