@@ -31,10 +31,19 @@ def write_tiff() -> WriteTiff:
     return write_geotiff
 
 
+def session_cache_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The test session's cache folder, never the user's. Under pytest-xdist each worker has its own
+    basetemp inside the session's folder, and the workers share one cache there: a tile, GHDL build,
+    netlist or compiled kernel one worker made serves the other (every cache writes atomically, and a
+    second process finishing the same item first is expected)."""
+    base = tmp_path_factory.getbasetemp()
+    return (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "cache"
+
+
 @pytest.fixture(autouse=True)
 def _isolated_cache(tmp_path_factory: pytest.TempPathFactory, monkeypatch: pytest.MonkeyPatch) -> None:
-    """Generated tiles go to a per-session folder, never the user's cache."""
-    monkeypatch.setenv("HARNESS_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+    """Generated tiles, builds and kernels go to the session's cache folder."""
+    monkeypatch.setenv("HARNESS_CACHE_DIR", str(session_cache_dir(tmp_path_factory)))
 
 
 # CI sets HARNESS_REQUIRE_HARDWARE=1 (.ci/run): a hardware test skipped for a missing tool (GHDL, Yosys,

@@ -19,6 +19,7 @@ import pytest
 from harness.sweep import SweepError, load_sweep
 from harness.sweep.runner import DONE_MARKER
 from harness.sweep.stats import MIN_VERDICT_SEEDS, RESAMPLES, bootstrap, outage_ends, paired_differences
+from tests.conftest import session_cache_dir
 
 SHORT = """
 name = "short"
@@ -64,7 +65,7 @@ def folder(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
     """The environment of every process started here: the session's tile cache, no outside scheduler."""
     out = {k: v for k, v in os.environ.items() if k != "DASK_SCHEDULER_ADDRESS"}
-    out["HARNESS_CACHE_DIR"] = str(tmp_path_factory.getbasetemp() / "cache")
+    out["HARNESS_CACHE_DIR"] = str(session_cache_dir(tmp_path_factory))
     return out
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -77,12 +78,23 @@ def literal_reference(models: list[LiteralModel], arch: Architecture, tmp_path: 
     return path
 
 
+# one simulation per cocotb test (up to 100 s each for N1), so the two pytest workers share them evenly
+TESTCASES = ("all_windows_in_order", "second_model", "reset_mid_computation")
+
+
+def test_every_cocotb_test_of_literal_tb_is_run() -> None:
+    source = (Path(__file__).parent / "literal_tb.py").read_text(encoding="utf-8")
+    assert tuple(re.findall(r"@cocotb\.test\(\)\nasync def (\w+)", source)) == TESTCASES
+
+
+@pytest.mark.parametrize("testcase", TESTCASES)
 @pytest.mark.parametrize("arch", ARCHS, ids=[a.id for a in ARCHS])
-def test_literal_testbench(arch: Architecture, rtl: Path, literal_reference: Path) -> None:
-    """All 512 windows in order; a second model loaded through the write port, shuffled with gaps; reset
-    mid-computation: bit-exact acc + bias and edge, exact latency."""
+def test_literal_testbench(arch: Architecture, testcase: str, rtl: Path, literal_reference: Path) -> None:
+    """literal_tb's cocotb tests: all 512 windows in order; a second model loaded through the write port,
+    shuffled with gaps; reset mid-computation: bit-exact acc + bias and edge, exact latency."""
     env = {ENV_ARCH: arch.id, ENV_INPUT: str(literal_reference)}
-    run_bench(rtl, "svm_literal", "tests.hdl.literal_tb", {"NEURONS": arch.neurons, "MAX_SV": MAX_SV}, env)
+    generics = {"NEURONS": arch.neurons, "MAX_SV": MAX_SV}
+    run_bench(rtl, "svm_literal", "tests.hdl.literal_tb", generics, env, testcase=testcase)
 
 
 @pytest.mark.parametrize(
