@@ -275,7 +275,8 @@ def run_vision(
     flt = StreamingFilter(sensors.imu, _initial(scenario, trajectory, sensors.imu, config), config, _OUTPUT_RATE_HZ)
     for m in baro_measurements(sensors.baro):
         flt.add(m)
-    for m in sensors.gnss_measurements():
+    gnss = sensors.gnss_measurements()
+    for m in gnss:
         flt.add(m)
     fixes = []
     pending: dict[int, FixDecision] = {}  # frame index -> decision before the filter's word
@@ -285,7 +286,8 @@ def run_vision(
     registration = registration_sigma_m(scenario.map, pipeline.tile)
     grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
-    separation = vision_free_separation(vision_free, pipeline.enu)
+    gnss_s = np.array([m.t_capture_s for m in gnss if m.kind == "gnss"])
+    separation = vision_free_separation(vision_free, pipeline.enu, gnss_s, config.gnss_in_use_s)
     every = scenario.output.rerun_every
     arrivals = core_schedule(np.array([f.t_s for f in frames]), latency_s, scenario.timing.busy_core)
     for i, frame in enumerate(frames):
@@ -363,11 +365,15 @@ def _attitude_ground_sigma_m(estimate: Estimate) -> float:
     return max(estimate.pose.alt_m, 0.0) * tilt
 
 
-def vision_free_separation(solution: NavSolution, enu: EnuFrame) -> SolutionSeparation:
+def vision_free_separation(
+    solution: NavSolution, enu: EnuFrame, gnss_s: np.ndarray, gnss_in_use_s: float
+) -> SolutionSeparation:
     """``solution`` (INS + GNSS, no vision) as the reference of the fixes' solution separation, in the
-    local north/east (m) of ``enu`` on the ellipsoid, as the fixes are."""
+    local north/east (m) of ``enu`` on the ellipsoid, as the fixes are; ``gnss_s``: the times (s) of
+    the receiver's position fixes, within ``gnss_in_use_s`` after which the test is off."""
     ground = enu.from_geodetic(solution.lat_rad, solution.lon_rad, np.zeros(len(solution)))
-    return SolutionSeparation(solution.t_s, ground[:, 1::-1].copy(), solution.pos_cov[:, 0:2, 0:2].copy())
+    cov = solution.pos_cov[:, 0:2, 0:2].copy()
+    return SolutionSeparation(solution.t_s, ground[:, 1::-1].copy(), cov, np.sort(gnss_s), gnss_in_use_s)
 
 
 def _fix_north_east(pipeline: AvlPipeline, fix: AvlFix) -> np.ndarray:

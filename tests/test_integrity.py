@@ -188,7 +188,7 @@ def _separation() -> SolutionSeparation:
     t = np.array([0.0, 1.0, 2.0])
     ne = np.array([[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]])
     cov = np.array([np.eye(2) * s**2 for s in (3.0, 5.0, 30.0)])
-    return SolutionSeparation(t, ne, cov)
+    return SolutionSeparation(t, ne, cov, np.array([-5.0]), 1.0)
 
 
 def test_separation_gate_is_the_chi_square_quantile_on_the_summed_covariances() -> None:
@@ -218,9 +218,9 @@ def test_separation_passes_fixes_before_the_first_output_and_checks_its_arrays()
     sep = _separation()
     assert sep.check(-0.5, np.array([1e6, 1e6]), R, np.zeros((2, 2))) == (True, "")
     with pytest.raises(ValueError, match="arrays"):
-        SolutionSeparation(sep.t_s, sep.ne_m[:2], sep.cov_ne_m2)
+        SolutionSeparation(sep.t_s, sep.ne_m[:2], sep.cov_ne_m2, sep.gnss_s, 1.0)
     with pytest.raises(ValueError, match="probability"):
-        SolutionSeparation(sep.t_s, sep.ne_m, sep.cov_ne_m2, probability=1.0)
+        SolutionSeparation(sep.t_s, sep.ne_m, sep.cov_ne_m2, sep.gnss_s, 1.0, probability=1.0)
 
 
 def test_vision_free_separation_is_the_solution_in_local_north_east_with_its_horizontal_covariance() -> None:
@@ -233,7 +233,19 @@ def test_vision_free_separation_is_the_solution_in_local_north_east_with_its_hor
     solution = NavSolution(
         np.array([0.0, 0.1]), lat, lon, np.full(2, 1000.0), zeros, zeros, zeros, zeros, cov, (), np.nan
     )
-    sep = vision_free_separation(solution, enu)
+    sep = vision_free_separation(solution, enu, np.array([3.0, 1.0]), 1.0)
     np.testing.assert_allclose(sep.ne_m, [[0.0, 0.0], [300.0, 400.0]], atol=1e-6)
     np.testing.assert_array_equal(sep.cov_ne_m2[1], [[4.0, 1.0], [1.0, 9.0]])
     np.testing.assert_array_equal(sep.t_s, solution.t_s)
+    np.testing.assert_array_equal(sep.gnss_s, [1.0, 3.0])
+
+
+def test_separation_is_off_while_gnss_positions_arrive() -> None:
+    """A spoofed receiver drags the vision-free solution with it: fixes are tested only once the receiver
+    has delivered no position for gnss_in_use_s."""
+    base = _separation()
+    sep = SolutionSeparation(base.t_s, base.ne_m, base.cov_ne_m2, np.array([0.5, 1.2]), 0.5)
+    far = np.array([1000.0, 0.0])
+    assert sep.check(1.6, far, R, np.zeros((2, 2))) == (True, "")  # 0.4 s after a GNSS position
+    assert not sep.check(1.7, far, R, np.zeros((2, 2)))[0]  # 0.5 s after it: coasting, tested
+    assert not sep.check(0.4, far, R, np.zeros((2, 2)))[0]  # before the first GNSS position

@@ -48,7 +48,13 @@ with)::
     d = z - p_0,   d^T (P_0 + R + V)^-1 d <= chi2_2(SEPARATION_PROBABILITY) = 13.82
 
 The vision-free solution never sees a fix, so no run of wrong fixes can move the bound; its
-covariance grows with the outage, so the test rejects only what is wrong beyond doubt. It is the
+covariance grows with the outage, so the test rejects only what is wrong beyond doubt. It applies
+only while the receiver delivers no position (an outage, or a jammer that broke its lock): the
+vision-free solution is then an INS coasting from its last GNSS fix. While positions arrive the
+test is off, since a spoofed receiver would drag the reference with it and the separation would
+then refuse the very fixes that contradict the spoofer (measured on spoofing-drag: RMS 2.10 m
+became 104 m with the test always on); the filter's own gate, tight while GNSS is in use, judges
+fixes then. It is the
 guard against capture: measured on the Ucayali scenario over 8 seeds (session 8), the Sobel
 pipeline's fixes it rejected were 91 % more than 3 grid px off (median 469 m), and on one seed the
 end of the outage went from 433 m off to 189 m (INS + GNSS: 55 m). It cannot help where a wrong fix
@@ -260,11 +266,14 @@ class SolutionSeparation:
     """The vision-free solution's real-time output that fixes are tested against (see the module doc).
 
     ``t_s`` (K,) output times (s, increasing); ``ne_m`` (K, 2) horizontal position (north, east, m, in
-    the frame of the fixes); ``cov_ne_m2`` (K, 2, 2) its covariance."""
+    the frame of the fixes); ``cov_ne_m2`` (K, 2, 2) its covariance; ``gnss_s`` the times of the
+    receiver's position fixes (s, increasing): within ``gnss_in_use_s`` after one, no fix is tested."""
 
     t_s: np.ndarray
     ne_m: np.ndarray
     cov_ne_m2: np.ndarray
+    gnss_s: np.ndarray
+    gnss_in_use_s: float
     probability: float = SEPARATION_PROBABILITY
 
     def __post_init__(self) -> None:
@@ -284,9 +293,11 @@ class SolutionSeparation:
     def check(self, t_s: float, z_ne_m: np.ndarray, cov_ne_m2: np.ndarray, other_m2: np.ndarray) -> tuple[bool, str]:
         """Whether a fix (capture time s, north/east m, covariance m^2) agrees with the vision-free
         solution's latest output at or before ``t_s``, with ``other_m2`` (2, 2) the covariance of what
-        else moves the fix (m^2); (agrees, reason when not). Before the first output it agrees."""
+        else moves the fix (m^2); (agrees, reason when not). Before the first output, and while GNSS
+        positions arrive, it agrees untested."""
         i = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
-        if i < 0:
+        g = int(np.searchsorted(self.gnss_s, t_s, side="right")) - 1
+        if i < 0 or (g >= 0 and t_s - float(self.gnss_s[g]) < self.gnss_in_use_s):
             return True, ""
         d = np.asarray(z_ne_m, dtype=float) - self.ne_m[i]
         d2 = mahalanobis2(d, self.cov_ne_m2[i] + cov_ne_m2 + other_m2)
