@@ -268,14 +268,16 @@ def test_stream_over_loopback_udp(mission: MissionResult) -> None:
     reader = threading.Thread(target=_drain, args=(listener, received))  # an unread socket overflows
     reader.start()
     try:
-        sent = stream_telemetry(mission, f"udpout:127.0.0.1:{port}", speedup=0)
+        # paced at 100x (the flight in under 2 s): as fast as possible, the Python reader of a loaded 2-core
+        # machine missed every HEARTBEAT or GLOBAL_POSITION_INT of one system (make test, session 8)
+        sent = stream_telemetry(mission, f"udpout:127.0.0.1:{port}", speedup=100.0)
     finally:
         reader.join()
         listener.close()
     kinds = Counter((m.get_type(), m.get_srcSystem()) for m in received)
     for sysid in telemetry_systems(mission):
         assert kinds["HEARTBEAT", sysid] > 0 and kinds["GLOBAL_POSITION_INT", sysid] > 0
-    # as fast as possible outruns a Python parser on the other end: datagrams may drop, never garble
+    # UDP may still drop datagrams under load, never garble them
     assert 0 < len(received) <= sent and "BAD_DATA" not in {k for k, _ in kinds}
 
 

@@ -4,9 +4,10 @@ The in-order checker and records of :class:`tests.hdl.classifier_tb.ClassifierTe
 driver and monitor of :mod:`harness.hw.cosim_bench`; the reference is
 :class:`~harness.hw.literal_model.LiteralModel` (bit-true), evaluated by the pytest side and handed
 over as JSON (``HARNESS_COSIM_INPUT``): ``windows``, the 162-bit ``window_i`` word of each of the
-512 binary patterns, and ``models``, a list of models, each with its write-port words (``writes``),
-``edge``, ``acc`` (acc + bias) per pattern and ``latency`` (cycles per window from the Python
-formula). The architecture (N1, N3, N9: the neuron count) comes from ``HARNESS_COSIM_ARCH``.
+512 binary patterns, ``second_windows``, the pattern indices sent with the second model, and
+``models``, a list of models, each with its write-port words (``writes``), ``edge``, ``acc`` (acc +
+bias) per pattern and ``latency`` (cycles per window from the Python formula). The architecture (N1,
+N3, N9: the neuron count) comes from ``HARNESS_COSIM_ARCH``.
 
 Checked on every result: edge and ``acc_o`` bit for bit and the latency in cycles, exactly.
 """
@@ -47,6 +48,7 @@ class LiteralTestbench(ClassifierTestbench):
         self.dut, self.arch = dut, self.bench.arch
         data = json.loads(Path(os.environ[ENV_INPUT]).read_text(encoding="utf-8"))
         self.models: list[dict[str, Any]] = data["models"]
+        self.second_windows: list[int] = data["second_windows"]
         self.bench.driver = PatternDriver(dut, data["windows"])
         dut.we_i.value = 0
         dut.addr_i.value = 0
@@ -87,15 +89,17 @@ async def all_windows_in_order(dut: Any) -> None:
 
 @cocotb.test()
 async def second_model(dut: Any) -> None:
-    """A few windows with the first model, then a second model written over it: all 512 windows, shuffled
-    with random gaps, give the second model's results and latency."""
+    """A few windows with the first model, then a second model written over it: the ``second_windows`` of
+    the input (half of them classified differently by the two models), in that shuffled order with random
+    gaps, give the second model's results and latency."""
     tb = LiteralTestbench(dut)
     await tb.start()
     await tb.load(0)
     await tb.send(tb.rng.integers(0, N_PATTERNS, size=WARM_UP))
     await tb.check()
     await tb.load(1)
-    await tb.send(tb.rng.permutation(N_PATTERNS), tb.random_gaps(N_PATTERNS))
+    windows = np.array(tb.second_windows)
+    await tb.send(windows, tb.random_gaps(len(windows)))
     await tb.check()
 
 

@@ -27,6 +27,10 @@ MAX_SV = 128  # the entity's default
 SEED = 7  # numpy generator of the second model's support-vector offsets
 SV_JITTER = 1 << 14  # the second model's SV words move by up to +/- 0.25 (Q2.16) off the binary corners
 EXTREMES = (-(1 << 17), (1 << 17) - 1)  # signed Q2.16 limits: differences beyond 17 bits saturate
+# Windows sent with the second model: half where the two models disagree, half where they agree. All 512
+# cost 2.7x the first model's cycles in GHDL (its support vectors are off the binary corners, and
+# numeric_std multiplies loop over the operands' 1-bits); all_windows_in_order covers the 512 with the first.
+SECOND_WINDOWS_EACH = 64
 
 
 def second_model() -> LiteralModel:
@@ -61,8 +65,14 @@ def models() -> list[LiteralModel]:
 def literal_reference(models: list[LiteralModel], arch: Architecture, tmp_path: Path) -> Path:
     """Window words and, per model, write-port words, edge, acc + bias and latency, as literal_tb reads them."""
     codes = binary_codes(all_patterns())
+    differ = models[0].classify(codes) != models[1].classify(codes)
+    rng = np.random.default_rng(SEED)
+    chosen = [rng.choice(np.flatnonzero(group), SECOND_WINDOWS_EACH, replace=False) for group in (differ, ~differ)]
+    second = rng.permutation(np.concatenate(chosen))
+    assert len(set(models[1].classify(codes)[second].tolist())) == 2, "the second model's windows need both classes"
     data = {
         "windows": window_words(codes),
+        "second_windows": second.tolist(),
         "models": [
             {
                 "writes": m.writes(MAX_SV),
@@ -91,7 +101,7 @@ def test_every_cocotb_test_of_literal_tb_is_run() -> None:
 @pytest.mark.parametrize("arch", ARCHS, ids=[a.id for a in ARCHS])
 def test_literal_testbench(arch: Architecture, testcase: str, rtl: Path, literal_reference: Path) -> None:
     """literal_tb's cocotb tests: all 512 windows in order; a second model loaded through the write port,
-    shuffled with gaps; reset mid-computation: bit-exact acc + bias and edge, exact latency."""
+    128 windows shuffled with gaps; reset mid-computation: bit-exact acc + bias and edge, exact latency."""
     env = {ENV_ARCH: arch.id, ENV_INPUT: str(literal_reference)}
     generics = {"NEURONS": arch.neurons, "MAX_SV": MAX_SV}
     run_bench(rtl, "svm_literal", "tests.hdl.literal_tb", generics, env, testcase=testcase)
