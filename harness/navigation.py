@@ -352,8 +352,8 @@ def run_vision(
 
 def _predicted_fix_sigma_m(estimate: Estimate, registration_sigma_m: float) -> float:
     """1-sigma uncertainty (m) of where the next fix should land, which sizes the search window: the
-    horizontal position, the map's registration, and the ground motion of a roll/pitch error (the
-    largest eigenvalue of the position block)."""
+    horizontal position (the larger eigenvalue of its block), the map's registration, and the ground
+    motion of a roll/pitch error."""
     ground = _attitude_ground_sigma_m(estimate)
     return math.sqrt(estimate.horizontal_sigma_m**2 + registration_sigma_m**2 + ground**2)
 

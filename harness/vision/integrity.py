@@ -54,11 +54,11 @@ vision-free solution is then an INS coasting from its last GNSS fix. While posit
 test is off, since a spoofed receiver would drag the reference with it and the separation would
 then refuse the very fixes that contradict the spoofer (measured on spoofing-drag: RMS 2.10 m
 became 104 m with the test always on); the filter's own gate, tight while GNSS is in use, judges
-fixes then. It is the
-guard against capture: measured on the Ucayali scenario over 8 seeds (session 8), the Sobel
-pipeline's fixes it rejected were 91 % more than 3 grid px off (median 469 m), and on one seed the
-end of the outage went from 433 m off to 189 m (INS + GNSS: 55 m). It cannot help where a wrong fix
-lies inside the vision-free bound: on the Alaska scenario it rejected nothing.
+fixes then. It is the guard against capture: measured on the Ucayali scenario over 8 seeds
+(session 8), the Sobel pipeline's fixes it rejected were 91 % more than 3 grid px off (median
+469 m), and on one seed the end of the outage went from 433 m off to 189 m (INS + GNSS: 55 m). It
+cannot help where a wrong fix lies inside the vision-free bound: on the Alaska scenario it rejected
+nothing.
 
 *Integrity figures* of a navigation run against the truth (:func:`protection_levels_m`): the 99 %
 horizontal protection level ``HPL = 3.035 sqrt(lambda_max(P_h))`` (3.035 = sqrt(chi2_2(0.99))); an
@@ -75,6 +75,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.stats import chi2
@@ -285,7 +286,7 @@ class SolutionSeparation:
         if not 0.0 < self.probability < 1.0:
             raise ValueError(f"separation probability must be in (0, 1), got {self.probability}")
 
-    @property
+    @cached_property
     def gate(self) -> float:
         """The chi-square bound of ``d^T S^-1 d`` (2 dof)."""
         return float(chi2.ppf(self.probability, 2))
