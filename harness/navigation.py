@@ -27,6 +27,7 @@ from harness.fusion.ekf import (
     Measurement,
     NavSolution,
     StreamingFilter,
+    VisionGuard,
     baro_measurements,
     perturbed_init,
 )
@@ -272,10 +273,19 @@ def run_vision(
     captured while it is busy is dropped ("core busy"), or waits its turn (its fix is that much older
     when it reaches the filter), or, with "unlimited", every frame is processed at once."""
     config = _filter_config(scenario)
-    flt = StreamingFilter(sensors.imu, _initial(scenario, trajectory, sensors.imu, config), config, _OUTPUT_RATE_HZ)
+    gnss = sensors.gnss_measurements()
+    registration = registration_sigma_m(scenario.map, pipeline.tile)
+    gnss_s = np.array([m.t_capture_s for m in gnss if m.kind == "gnss"])
+    separation = vision_free_separation(vision_free, pipeline.enu, gnss_s, config.gnss_in_use_s)
+    flt = StreamingFilter(
+        sensors.imu,
+        _initial(scenario, trajectory, sensors.imu, config),
+        config,
+        _OUTPUT_RATE_HZ,
+        vision_guard=_estimate_guard(separation, pipeline.enu, registration),
+    )
     for m in baro_measurements(sensors.baro):
         flt.add(m)
-    gnss = sensors.gnss_measurements()
     for m in gnss:
         flt.add(m)
     fixes = []
@@ -283,11 +293,8 @@ def run_vision(
     corroborator = FixCorroborator()
     wall = 0.0
     rays = pipeline.camera.rays_body()
-    registration = registration_sigma_m(scenario.map, pipeline.tile)
     grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
-    gnss_s = np.array([m.t_capture_s for m in gnss if m.kind == "gnss"])
-    separation = vision_free_separation(vision_free, pipeline.enu, gnss_s, config.gnss_in_use_s)
     every = scenario.output.rerun_every
     arrivals = core_schedule(np.array([f.t_s for f in frames]), latency_s, scenario.timing.busy_core)
     for i, frame in enumerate(frames):
@@ -344,10 +351,14 @@ def run_vision(
         if record.kind == "vision":
             index = int(record.extra["frame"])
             used = record.accepted
-            reason = "" if record.reason == "accepted" else f"{record.reason} (NIS {record.nis:.3g})"
+            what = _FILTER_REASONS.get(record.reason, record.reason)
+            reason = "" if record.reason == "accepted" else f"{what} (NIS {record.nis:.3g})"
             pending[index] = replace(pending[index], stage="filter", used=used, reason=reason)
     decisions = [pending[f.index] for f in fixes]
     return NavRun(name, solution, fixes, latency_s, timing, wall, decisions, grid_gsd)
+
+
+_FILTER_REASONS = {"estimate separated": "update would leave the vision-free bound"}
 
 
 def _predicted_fix_sigma_m(estimate: Estimate, registration_sigma_m: float) -> float:
@@ -374,6 +385,18 @@ def vision_free_separation(
     ground = enu.from_geodetic(solution.lat_rad, solution.lon_rad, np.zeros(len(solution)))
     cov = solution.pos_cov[:, 0:2, 0:2].copy()
     return SolutionSeparation(solution.t_s, ground[:, 1::-1].copy(), cov, np.sort(gnss_s), gnss_in_use_s)
+
+
+def _estimate_guard(separation: SolutionSeparation, enu: EnuFrame, registration_sigma_m: float) -> VisionGuard:
+    """The filter's vision guard: an update may not move the estimate outside the vision-free
+    solution's bound (:meth:`~harness.vision.integrity.SolutionSeparation.allows_update`), the map's
+    registration (m, per axis) allowed on top."""
+    other = np.eye(2) * registration_sigma_m**2
+
+    def allows(t_s: float, before: tuple[float, float], after: tuple[float, float]) -> bool:
+        return separation.allows_update(t_s, enu.ground_en_m(*before)[::-1], enu.ground_en_m(*after)[::-1], other)
+
+    return allows
 
 
 def _fix_north_east(pipeline: AvlPipeline, fix: AvlFix) -> np.ndarray:

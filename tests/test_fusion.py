@@ -23,6 +23,7 @@ from harness.fusion import (
     Measurement,
     NavSolution,
     StreamingFilter,
+    VisionGuard,
     baro_measurements,
     navigation_error,
     nees,
@@ -439,3 +440,80 @@ def test_vision_fix_is_predicted_with_the_attitude_it_was_computed_with(truth: T
     height = float(x[2])
     assert shifted[1] - base[1] == pytest.approx(height * 0.01, rel=0.05)  # east
     assert abs(shifted[0] - base[0]) < 0.05 * height * 0.01
+
+
+# ------------------------------------------------------------------ the vision guard, a reset after an outage
+
+
+def _offset_fixes(truth: Trajectory, start_s: float, north_m: float) -> list[Measurement]:
+    """The 2 Hz vision fixes of :func:`vision`, those captured from ``start_s`` on moved ``north_m`` north."""
+    return [shifted(m, north_m, 0.0) if m.t_capture_s >= start_s else m for m in vision(truth, 11, 0.0)]
+
+
+def _guarded(truth: Trajectory, measurements: Sequence[Measurement], guard: VisionGuard | None) -> NavSolution:
+    flt = StreamingFilter(ins(truth, "industrial", 11), truth.at(0.0), FilterConfig(), vision_guard=guard)
+    for m in measurements:
+        flt.add(m)
+    flt.advance_to(flt.end_s)
+    return flt.solution()
+
+
+def test_a_vision_update_the_guard_refuses_leaves_no_trace_and_keeps_its_chain(truth: Trajectory) -> None:
+    """INS + baro + vision fixes, 80 m off from 60 s: without a guard the third wrong one re-acquires. A
+    guard that refuses every update from 60 s to 70 s turns the fixes the gate would apply into "estimate
+    separated" (the state is the one without them); the chain is kept, so the first fix after 70 s
+    re-acquires at once."""
+    baro = baro_measurements(simulate_baro(truth, seed=11))
+    fixes = _offset_fixes(truth, 60.0, 80.0)
+    asked: list[tuple[float, tuple[float, float], tuple[float, float]]] = []
+
+    def refuse_60_to_70(t_s: float, before: tuple[float, float], after: tuple[float, float]) -> bool:
+        if t_s >= 60.0:
+            asked.append((t_s, before, after))
+        return not 60.0 <= t_s < 70.0
+
+    free = _guarded(truth, [*baro, *fixes], None)
+    guarded = _guarded(truth, [*baro, *fixes], refuse_60_to_70)
+    assert [u.reason for u in free.updates if u.kind == "vision" and u.t_capture_s >= 60.0][:4] == [
+        "gated",
+        "gated",
+        "reacquired",
+        "accepted",
+    ]
+    log = [(u.t_capture_s, u.reason) for u in guarded.updates if u.kind == "vision" and u.t_capture_s >= 60.0]
+    refused = [r for t, r in log if t < 70.0]
+    assert refused[:2] == ["gated", "gated"] and set(refused[2:]) == {"estimate separated"}
+    assert next(r for t, r in log if t >= 70.0) == "reacquired"
+    # refused updates leave the state as if the wrong fixes had not come
+    right_only = _guarded(truth, [*baro, *(m for m in fixes if m.t_capture_s < 60.0)], None)
+    i = int(np.searchsorted(guarded.t_s, 69.9))
+    assert guarded.lat_rad[i] == right_only.lat_rad[i] and guarded.lon_rad[i] == right_only.lon_rad[i]
+    # the guard is asked with the estimate before and after the update, which the wrong fix moves north
+    t_s, before, after = asked[0]
+    assert 60.0 < t_s < 62.0
+    assert ned_offset(before[0], before[1], 0.0, after[0], after[1], 0.0)[0] > 20.0
+
+
+def test_the_spoofing_monitor_starts_afresh_when_gnss_resets_the_position(truth: Trajectory) -> None:
+    """A persistent 112 m jump at 80 s: four gated GNSS positions, then a reset. The state jumps there, so
+    the innovations that follow are not white: the monitor empties its windows (on the Ucayali scenario,
+    seed 2, a reset after an outage was followed by a false drag-off alarm that excluded GNSS for the
+    rest of the flight)."""
+    jump = np.array([75.0 * GNSS_SIGMA_M[0], 0.0, 0.0])
+    measurements = []
+    for m in gnss(truth, 3):
+        if m.kind == "gnss" and m.t_capture_s >= 80.0:
+            lat, lon, h = (float(v) for v in m.value)
+            m = replace(m, value=np.array(offset_geodetic(lat, lon, h, jump)))
+        measurements.append(m)
+    flt = StreamingFilter(ins(truth, "industrial", 3), truth.at(0.0), FilterConfig())
+    for m in measurements:
+        flt.add(m)
+    flt.advance_to(80.7)
+    velocity_window = flt._book.windows[1]
+    assert len(velocity_window) == FilterConfig().spoof_window  # full before the reset
+    flt.advance_to(80.9)
+    reasons = [u.reason for u in flt.solution().updates if u.kind == "gnss" and u.t_capture_s >= 80.0]
+    assert reasons == ["gated", "gated", "gated", "gated", "reset"]
+    assert len(flt._book.windows[1]) == 1  # the velocity of the reset epoch only
+    assert flt._book.windows[0] == ()

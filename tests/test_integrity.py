@@ -249,3 +249,20 @@ def test_separation_is_off_while_gnss_positions_arrive() -> None:
     assert sep.check(1.6, far, R, np.zeros((2, 2))) == (True, "")  # 0.4 s after a GNSS position
     assert not sep.check(1.7, far, R, np.zeros((2, 2)))[0]  # 0.5 s after it: coasting, tested
     assert not sep.check(0.4, far, R, np.zeros((2, 2)))[0]  # before the first GNSS position
+
+
+def test_an_update_may_not_move_the_estimate_outside_the_vision_free_bound_unless_it_comes_closer() -> None:
+    """At 1.5 s the reference is (10, 0) m with sigma 5 m, plus 1 m^2 of registration: S = 26 m^2 per axis."""
+    sep = _separation()
+    other = np.eye(2) * 1.0
+    radius = math.sqrt(sep.gate * 26.0)
+    ref, out = np.array([10.0, 0.0]), np.array([0.6, 0.8])
+    inside, outside = ref + 0.99 * radius * out, ref + 1.01 * radius * out
+    assert sep.allows_update(1.5, outside, inside, other)  # into the bound
+    assert sep.allows_update(1.5, ref, inside, other)  # within it
+    assert not sep.allows_update(1.5, ref, outside, other)  # out of it
+    assert not sep.allows_update(1.5, outside, ref + 1.5 * radius * out, other)  # further out
+    assert sep.allows_update(1.5, ref + 3.0 * radius * out, ref + 2.0 * radius * out, other)  # back towards it
+    assert sep.allows_update(-0.5, ref, ref + 1e6, other)  # before the first output: untested
+    gnss_on = SolutionSeparation(sep.t_s, sep.ne_m, sep.cov_ne_m2, np.array([1.2]), 0.5)
+    assert gnss_on.allows_update(1.5, ref, outside, other)  # 0.3 s after a GNSS position: untested

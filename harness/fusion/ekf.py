@@ -61,7 +61,10 @@ registration offset) more likely than a filter gone astray: then the chain re-ac
 its first and last innovations disagree at the same bound, the steady drift a spoofer's drag-off
 makes. Measured over 6 seeds of the Brandenburg scenario (session 6): without that condition the
 SVR pipeline re-acquired 14 times with GNSS present, and one seed ended its outage 473 m off
-against 35 m for INS + GNSS.
+against 35 m for INS + GNSS. A caller may also give a *vision guard* (``vision_guard``), asked before
+each vision update the gate would apply whether the estimate may move that way: the harness refuses an
+update that would take the estimate outside the vision-free solution's bound
+(:meth:`harness.vision.integrity.SolutionSeparation.allows_update`).
 
 Latency (``latency_mode``): ``"replay"`` (default) keeps the last ``replay_window_s`` of epochs
 (:mod:`.replay`); a measurement arriving after its capture epoch rolls the filter back there,
@@ -83,15 +86,18 @@ While flagged the INS coasts and the innovations share its error, so the test be
 detection; GNSS is readmitted when both are back under their 99 % gates. The monitor sits out
 (emptying its windows) while the prediction is less certain than the measurement (trace ratio
 ``spoof_settle_ratio``), e.g. while re-converging after an outage, when innovations are not
-white. Velocity is the default: the drag shows in the velocity first, and a position window
-depends on how well the correlated GNSS errors are modelled.
+white, and starts afresh (emptying its windows) when a GNSS position resets the state, whose jump
+makes the following innovations non-white too (measured on cross-date-ucayali seed 2: a reset when
+GNSS returned after an outage was followed by a false drag-off alarm, and GNSS stayed excluded for the
+remaining 34 s while the estimate sat 240 m off). Velocity is the default: the drag shows in the
+velocity first, and a position window depends on how well the correlated GNSS errors are modelled.
 """
 
 from __future__ import annotations
 
 import heapq
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any, Literal, NamedTuple
 
@@ -132,6 +138,7 @@ from harness.sensors.imu import ImuData, ImuGrade, get_grade
 __all__ = [
     "Kind",
     "FilterConfig",
+    "VisionGuard",
     "ErrorTerm",
     "Measurement",
     "UpdateRecord",
@@ -147,6 +154,9 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+VisionGuard = Callable[[float, tuple[float, float], tuple[float, float]], bool]
+"""Whether a vision update may move the horizontal position from ``before`` to ``after`` ((lat, lon) rad)
+at state time ``t_s`` (s): see :class:`StreamingFilter`'s ``vision_guard``."""
 _KINDS = KINDS
 _GNSS_KINDS = ("gnss", "gnss_vel")
 _DIM = DIM
@@ -345,6 +355,11 @@ class StreamingFilter:
     IMU grid: the IMU start plus a whole number of epochs); the bias estimates start at
     ``init_bias`` = (accelerometer m/s^2, gyro rad/s), body axes, or zero. Measurements arriving
     after the last epoch of the IMU record are never processed (nor logged).
+
+    ``vision_guard``, when given, is asked before every vision update the gate would apply (accepted
+    or reacquired) whether the horizontal position may move as the update would move it; a refused
+    fix is logged "estimate separated" and counts as rejected (its chain is kept). It is asked again
+    on every replay, so it must be a pure function of its arguments.
     """
 
     def __init__(
@@ -355,8 +370,10 @@ class StreamingFilter:
         output_rate_hz: float = 10.0,
         *,
         init_bias: tuple[ArrayLike, ArrayLike] | None = None,
+        vision_guard: VisionGuard | None = None,
     ) -> None:
         self.config = config = config or FilterConfig()
+        self._vision_guard = vision_guard
         substeps = max(1, round(imu.rate_hz / config.nav_rate_hz))
         self._inc = inc = imu_increments(imu, substeps)
         self._period = inc.period_s
@@ -659,26 +676,41 @@ class StreamingFilter:
             reason = "gated"
             gnss_in_use = not book.flagged and t_apply - book.gnss_accepted_s <= self.config.gnss_in_use_s
             if len(chain) >= self.config.vision_reacquire_count and (not gnss_in_use or self._drifted(chain)):
-                reason, chain = "reacquired", ()
+                reason = "reacquired"
         elif count + 1 >= self.config.gate_reset_count:
             reason, count = "reset", 0
         else:
             reason, count = "gated", count + 1
+        p = self._p
         if reason in ("reset", "reacquired"):
             idx = _OBSERVED[kind]
-            self._p[idx, idx] += y**2
-            ph = self._p @ h.T
+            p = p.copy()
+            p[idx, idx] += y**2
+            ph = p @ h.T
             s_inv = _inv(h @ ph + m.cov)
+        gain = ph @ s_inv
+        if kind == "vision" and reason in ("accepted", "reacquired") and self._vision_guard is not None:
+            after = offset_geodetic(float(self._x[0]), float(self._x[1]), float(self._x[2]), (gain @ y)[0:3])
+            if not self._vision_guard(t_apply, (float(self._x[0]), float(self._x[1])), (after[0], after[1])):
+                # refused: the fix counts as rejected (a re-acquisition keeps its chain for the next fix)
+                chain = book.vision_chain if reason == "accepted" else chain
+                reason = "estimate separated"
+        if reason == "reacquired":
+            chain = ()
         if count != book.rejections[k]:
             book = book._replace(rejections=_set(book.rejections, k, count))
         if kind == "vision" and chain is not book.vision_chain:
             book = book._replace(vision_chain=chain)
         if kind == "gnss" and reason == "accepted":
             book = book._replace(gnss_accepted_s=t_apply)
+        if kind == "gnss" and reason == "reset" and not book.flagged:
+            # the state jumps: the innovations that follow are not white, so the monitor starts afresh
+            book = book._replace(windows=_EMPTY_WINDOWS, sums=_ZERO_SUMS, stats=(0.0, 0.0))
         applied = reason in ("accepted", "reset", "reacquired")
         self._book = book
         if applied:
-            self._correct(y, h, ph @ s_inv, m.cov)
+            self._p = p
+            self._correct(y, h, gain, m.cov)
         self._records[q.seq] = UpdateRecord(
             m.t_capture_s, m.t_arrival_s, t_apply, kind, applied, nis, len(y), reason, m.extra
         )

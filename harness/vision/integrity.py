@@ -296,12 +296,35 @@ class SolutionSeparation:
         solution's latest output at or before ``t_s``, with ``other_m2`` (2, 2) the covariance of what
         else moves the fix (m^2); (agrees, reason when not). Before the first output, and while GNSS
         positions arrive, it agrees untested."""
-        i = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
-        g = int(np.searchsorted(self.gnss_s, t_s, side="right")) - 1
-        if i < 0 or (g >= 0 and t_s - float(self.gnss_s[g]) < self.gnss_in_use_s):
+        i = self._reference(t_s)
+        if i is None:
             return True, ""
         d = np.asarray(z_ne_m, dtype=float) - self.ne_m[i]
         d2 = mahalanobis2(d, self.cov_ne_m2[i] + cov_ne_m2 + other_m2)
         if d2 <= self.gate:
             return True, ""
         return False, f"separated from the vision-free solution (d^2 {d2:.3g} > {self.gate:.3g})"
+
+    def allows_update(self, t_s: float, before_ne_m: np.ndarray, after_ne_m: np.ndarray, other_m2: np.ndarray) -> bool:
+        """Whether an update may move the estimated horizontal position from ``before_ne_m`` to
+        ``after_ne_m`` (north/east m) at state time ``t_s`` (s): it may unless the new position lies
+        outside the vision-free solution's bound, ``d^T (P_0 + other_m2)^-1 d`` above the gate with
+        ``d = after - p_0``, and further outside than the old one (an update that brings a drifted
+        estimate back towards the bound is allowed). ``other_m2`` (2, 2): what may offset a correct
+        estimate from the truth beyond ``P_0`` (the map's registration), m^2. Untested while GNSS
+        positions arrive, like :meth:`check`."""
+        i = self._reference(t_s)
+        if i is None:
+            return True
+        s = self.cov_ne_m2[i] + other_m2
+        after = mahalanobis2(np.asarray(after_ne_m, dtype=float) - self.ne_m[i], s)
+        return after <= self.gate or after <= mahalanobis2(np.asarray(before_ne_m, dtype=float) - self.ne_m[i], s)
+
+    def _reference(self, t_s: float) -> int | None:
+        """Index of the vision-free output at or before ``t_s``; None before the first one or while GNSS
+        positions arrive (within ``gnss_in_use_s`` after one)."""
+        i = int(np.searchsorted(self.t_s, t_s, side="right")) - 1
+        g = int(np.searchsorted(self.gnss_s, t_s, side="right")) - 1
+        if i < 0 or (g >= 0 and t_s - float(self.gnss_s[g]) < self.gnss_in_use_s):
+            return None
+        return i
