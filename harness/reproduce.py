@@ -45,6 +45,7 @@ CANONICAL = (
     "cross-date-idaho",
     "cross-date-alaska",
     "cross-date-ucayali",
+    "cross-date-formello",
     "replay-canberra",
 )
 ACCURACY_SCENARIOS = (
@@ -53,6 +54,7 @@ ACCURACY_SCENARIOS = (
     "cross-date-idaho",
     "cross-date-alaska",
     "cross-date-ucayali",
+    "cross-date-formello",
 )
 HARDWARE_SCENARIO = "default"
 # outage-imu is a grid (6 cells x 3 seeds, about 40 CPU-minutes).
@@ -65,6 +67,7 @@ CANONICAL_SWEEPS = (
     "cross-date-idaho-seeds",
     "cross-date-alaska-seeds",
     "cross-date-ucayali-seeds",
+    "cross-date-formello-seeds",
     "replay-canberra-seeds",
 )
 

@@ -1,7 +1,8 @@
 """Build the committed real-imagery map / camera tiles in harness/maps/ from their checked sources.
 
 Run from the repository root:  .venv/bin/python harness/maps/build.py
-(optionally --src DIR, default /work/shared/data/real-maps, or $REAL_MAPS_SRC).
+(optionally --src DIR, repeatable; default /work/shared/data/real-maps and /work/town_candidate, or
+$REAL_MAPS_SRC).
 
 For every area it writes a MAP tile and one or more CAMERA tiles of another date / sensor:
 GeoTIFF, uint8, 1 band (gray) or 3 bands, north-up, with the source's CRS, deflate-compressed.
@@ -51,6 +52,8 @@ SHA256 = {
     "riohist_landsat_reference1.tif": "eb32beb87906df80710b5e06fa9a643060d8067aae3aa1b710864e63c05afe24",
     "riohist_naip2014_source1.tif": "bc12e3aee4606c3770a8abd600178bb0102fac529b6a1c793080ac96ed9daea2",
     "tgt_S2A_20160529T153631_T33UUU_sub.jp2": "d5e90a68fa7c391ce294feec1450ecf1d41293c16ca9d80aa52d5f97d25a541a",
+    "telluric_overlap1.tif": "ba078c4af13d93c9719c8f406fdd0234b3a431001668e20684cf7a93f3d26c60",
+    "telluric_overlap2.tif": "ae4981226e877a156774cffe4d73eaf26930727f5f9b405efc2b81f15f70f004",
 }
 
 LOW_PCT, HIGH_PCT = 0.5, 99.5
@@ -61,6 +64,7 @@ class Source:
     name: str
     bands: tuple[int, ...]
     zero_is_nodata: bool = False  # fill value 0 in a file that declares no nodata
+    dataset_mask: bool = False  # honour GDAL's dataset mask (the telluric files: exactly their all-zero pixels)
 
 
 @dataclass
@@ -104,6 +108,17 @@ AREAS = [
         [(Source("2023-06-30-22-01-55_L9_ms.tif", (3, 2, 1)), "alaska_l9_20230630_camera.tif")],
         bounds=None,  # set at run time to the overlap of the two footprints
     ),
+    # Formello, north of Rome (a town with suburbs, roads, an industrial estate): two satellite passes
+    # (satellogic/telluric test rasters, Web Mercator 10 m). Crop: columns 371..771, rows 41..631 of
+    # overlap1, the largest rectangle found (10 px steps) that is >= 97 % valid in both footprints.
+    Area(
+        "formello",
+        Source("telluric_overlap1.tif", (1, 2, 3), dataset_mask=True),
+        "formello_pass1_map.tif",
+        [(Source("telluric_overlap2.tif", (1, 2, 3), dataset_mask=True), "formello_pass2_camera.tif")],
+        bounds=(1376964.911741953, 5167621.043753583, 1380964.8326557856, 5173521.1604079865),
+        correct=True,
+    ),
     # Ucayali, Peru (forest clearing around Pucallpa; a change case): Landsat 2020 map, 2000 and 1985 cameras.
     Area(
         "ucayali",
@@ -125,16 +140,21 @@ def sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def check_sources(src_dir: Path) -> None:
+def locate(name: str, src_dirs: list[Path]) -> Path:
+    """The source file ``name`` in the first of ``src_dirs`` that holds it (else in the first)."""
+    return next((d / name for d in src_dirs if (d / name).is_file()), src_dirs[0] / name)
+
+
+def check_sources(src_dirs: list[Path]) -> None:
     bad = []
     for name, want in SHA256.items():
-        p = src_dir / name
+        p = locate(name, src_dirs)
         got = sha256(p) if p.is_file() else "missing"
         if got != want:
             bad.append(f"{p}: sha256 {got}, expected {want}")
     if bad:
         sys.exit("source check failed:\n  " + "\n  ".join(bad))
-    print(f"sources OK ({len(SHA256)} files, SHA-256 checked) in {src_dir}")
+    print(f"sources OK ({len(SHA256)} files, SHA-256 checked) in {', '.join(map(str, src_dirs))}")
 
 
 def read_window(ds, src: Source, window: Window):
@@ -144,6 +164,8 @@ def read_window(ds, src: Source, window: Window):
         valid &= np.all(data != ds.nodata, axis=0)
     if src.zero_is_nodata:
         valid &= np.all(data != 0, axis=0)
+    if src.dataset_mask:
+        valid &= ds.dataset_mask(window=window) > 0
     return data, valid
 
 
@@ -225,14 +247,14 @@ def measure_offset(map_path: Path, cam_path: Path):
         return float(east), float(north), float(resp), float(both.mean())
 
 
-def build(src_dir: Path) -> list[dict]:
-    check_sources(src_dir)
+def build(src_dirs: list[Path]) -> list[dict]:
+    check_sources(src_dirs)
     rows = []
     for area in AREAS:
-        with rasterio.open(src_dir / area.map_src.name) as ds:
+        with rasterio.open(locate(area.map_src.name, src_dirs)) as ds:
             bounds = area.bounds
             if area.key == "alaska":  # the overlap of the two footprints, in the map CRS
-                with rasterio.open(src_dir / area.cameras[0][0].name) as cds:
+                with rasterio.open(locate(area.cameras[0][0].name, src_dirs)) as cds:
                     cb = transform_bounds(cds.crs, ds.crs, *cds.bounds, densify_pts=21)
                 bounds = (
                     max(cb[0], ds.bounds.left),
@@ -267,7 +289,7 @@ def build(src_dir: Path) -> list[dict]:
                 )
             )
         for cam_src, cam_out in area.cameras:
-            with rasterio.open(src_dir / cam_src.name) as cds:
+            with rasterio.open(locate(cam_src.name, src_dirs)) as cds:
                 cb = transform_bounds(map_crs, cds.crs, *map_bounds, densify_pts=21)
                 w = from_bounds(*cb, transform=cds.transform)
                 w = Window(
@@ -327,9 +349,16 @@ def build(src_dir: Path) -> list[dict]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--src", type=Path, default=Path(os.environ.get("REAL_MAPS_SRC", "/work/shared/data/real-maps")))
+    default = os.environ.get("REAL_MAPS_SRC", os.pathsep.join(["/work/shared/data/real-maps", "/work/town_candidate"]))
+    ap.add_argument(
+        "--src",
+        type=Path,
+        action="append",
+        help="source folder (repeatable; each file is taken from the first folder that holds it). "
+        "Default: $REAL_MAPS_SRC (os.pathsep-separated) or /work/shared/data/real-maps and /work/town_candidate",
+    )
     args = ap.parse_args()
-    rows = build(args.src)
+    rows = build(args.src or [Path(d) for d in default.split(os.pathsep)])
     for r in rows:
         crs = r["crs"].to_epsg() or "WKT:" + r["crs"].to_wkt()[:40]
         print(
