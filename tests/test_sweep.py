@@ -217,22 +217,28 @@ def test_bootstrap_is_seeded_and_paired_verdicts_need_the_interval() -> None:
 
 def test_outage_ends_count_the_seeds_a_pipeline_ends_worse_than_ins_gnss() -> None:
     """Four seeds: "v" ends the outage at 10, 50, 30, 70 m against INS + GNSS at 40 m each, so it is
-    worse on 2 of 4, median 40 m; its used fixes pool to 3 wrong of 20. A seed where v has no end (NaN)
-    is not counted; INS only is no contender; a sweep without an outage gives no rows."""
+    worse on 2 of 4, median 40 m; its used fixes pool to 3 wrong of 20. Its estimate ends 20, 20, 30,
+    30 m from INS + GNSS's, whose 99 % bound is 25 m: of the two worse ends, one (70 m, 30 m away) is
+    beyond it. A seed where v has no end (NaN) is not counted; INS only is no contender; a sweep without
+    an outage gives no rows."""
     rows = []
-    for seed, end in enumerate([10.0, 50.0, 30.0, 70.0, np.nan]):
-        for pipeline, value, used, wrong in (("INS only", 99.0, 0, 0), ("INS + GNSS", 40.0, 0, 0), ("v", end, 5, seed)):
+    for seed, (end, gap) in enumerate([(10.0, 20.0), (50.0, 20.0), (30.0, 30.0), (70.0, 30.0), (np.nan, np.nan)]):
+        for pipeline, value, used, wrong, far in (
+            ("INS only", 99.0, 0, 0, 90.0),
+            ("INS + GNSS", 40.0, 0, 0, 0.0),
+            ("v", end, 5, seed, gap),
+        ):
             for phase in ("all", "outage"):
                 rows.append(
                     {"cell": 0, "seed": seed, "pipeline": pipeline, "phase": phase, "used": used, "used_wrong": wrong}
-                    | {"end_m": value if phase == "outage" else np.nan}
+                    | {"end_m": value if phase == "outage" else np.nan, "end_gap_m": far, "end_hpl99_m": 25.0}
                 )
     frame = pd.DataFrame(rows)
     frame.loc[(frame["seed"] == 4), ["used", "used_wrong"]] = 0
     ends = outage_ends(frame)
     assert list(ends["pipeline"]) == ["v"]
     row = ends.iloc[0]
-    assert (row.seeds, row.worse_seeds, row.median_m, row.reference_m) == (4, 2, 40.0, 40.0)
+    assert (row.seeds, row.worse_seeds, row.beyond_seeds, row.median_m, row.reference_m) == (4, 2, 1, 40.0, 40.0)
     assert row.low_m <= row.median_m <= row.high_m
     assert row.wrong_fraction == pytest.approx((0 + 1 + 2 + 3) / 20)
     assert outage_ends(frame[frame["phase"] == "all"]).empty

@@ -22,10 +22,13 @@ __all__ = ["fixes_frame", "gnss_frame", "navigation_frame", "timeseries_frame", 
 
 def navigation_frame(errors: Sequence[RunErrors]) -> pd.DataFrame:
     """One row per run (index ``run``): the figures of the navigation table as numbers (NaN where the
-    table prints "-"): errors in metres, fractions in 0..1, counts as integers."""
+    table prints "-"): errors in metres, fractions in 0..1, counts as integers. At the end of each
+    GNSS-denied span also the run's 99 % protection level (``end_<phase>_<n>_hpl99_m``) and the
+    horizontal distance of its estimate from INS + GNSS's (``end_<phase>_<n>_gap_m``)."""
     reference = errors[0]
     present = [p for p in PHASES if np.any(reference.phase == p)]
     spans = denied_spans(reference.t_s, reference.phase)
+    with_gnss = next((e for e in errors if e.run.name == "INS + GNSS"), None)
     rows = []
     for e in errors:
         whole = ErrorStats.of(e.error_m)
@@ -41,6 +44,8 @@ def navigation_frame(errors: Sequence[RunErrors]) -> pd.DataFrame:
             row[f"rms_{p}_m"] = ErrorStats.of(e.error_m[e.phase == p]).rms
         for n, (p, _, last) in enumerate(spans):
             row[f"end_{p}_{n + 1}_m"] = float(e.error_m[last])
+            row[f"end_{p}_{n + 1}_hpl99_m"] = float(e.hpl_m[last])
+            row[f"end_{p}_{n + 1}_gap_m"] = e.gap_m(with_gnss, last) if with_gnss is not None else np.nan
         row["hpl99_median_m"] = float(np.median(e.hpl_m))
         row["misleading_fraction"] = float(np.mean(e.misleading))
         used = e.used() if e.run.fixes else np.zeros(0, dtype=bool)

@@ -20,6 +20,7 @@ from harness.eval.metrics import (
 )
 from harness.eval.tables import Table
 from harness.flight.trajectory import Trajectory
+from harness.fusion.strapdown import ned_offset
 from harness.geo.frames import EnuFrame
 from harness.mission import MissionResult
 from harness.navigation import NavRun, horizontal_errors_m
@@ -67,6 +68,13 @@ class RunErrors:
     def used(self) -> np.ndarray:
         """Per visual fix: the filter applied it."""
         return np.array([d.used for d in self.run.decisions], dtype=bool)
+
+    def gap_m(self, other: RunErrors, index: int) -> float:
+        """Horizontal distance (m) between this run's estimate and ``other``'s at output epoch ``index``
+        (the runs share their output times)."""
+        a, b = self.run.solution, other.run.solution
+        d = ned_offset(a.lat_rad[index], a.lon_rad[index], 0.0, b.lat_rad[index], b.lon_rad[index], 0.0)
+        return float(np.hypot(d[0], d[1]))
 
     def wrong(self) -> np.ndarray:
         """Per visual fix: further than WRONG_FIX_PX matching-grid pixels from where a perfect matcher
@@ -198,7 +206,9 @@ def _imu_label(scenario: Scenario) -> str:
 
 
 def outage_verdicts(errors: list[RunErrors]) -> list[str]:
-    """One sentence per vision run that ends a GNSS-denied span further off than INS + GNSS without vision."""
+    """One sentence per vision run that ends a GNSS-denied span further off than INS + GNSS without vision,
+    saying whether its estimate lies inside INS + GNSS's own 99 % horizontal bound there (then the
+    vision-free filter itself could not tell the two apart) or beyond it."""
     reference = next((e for e in errors if e.run.name == "INS + GNSS"), None)
     if reference is None:
         return []
@@ -210,9 +220,12 @@ def outage_verdicts(errors: list[RunErrors]) -> list[str]:
         for phase, _, last in spans:
             own, ref = float(e.error_m[last]), float(reference.error_m[last])
             if own > ref:
+                gap, bound = e.gap_m(reference, last), float(reference.hpl_m[last])
+                where = "inside" if gap <= bound else "beyond"
                 out.append(
                     f"**{e.run.name} ends the {phase} at {reference.t_s[last]:.0f} s further off than INS + GNSS "
-                    f"without vision: {own:.2f} m against {ref:.2f} m.**"
+                    f"without vision: {own:.2f} m against {ref:.2f} m.** Its estimate is {gap:.2f} m from INS + "
+                    f"GNSS's, {where} INS + GNSS's own 99 % bound there ({bound:.2f} m)."
                 )
     return out
 

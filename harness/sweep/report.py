@@ -97,10 +97,11 @@ def _paired_table(rows: pd.DataFrame) -> Table:
 
 def _ends_table(rows: pd.DataFrame) -> Table:
     columns = ["pipeline", "seeds", "median (m)", "median 95 % CI", f"{REFERENCE} median (m)"]
-    columns += [f"ended worse than {REFERENCE}", "used fixes >3 px off (%)"]
+    columns += [f"ended worse than {REFERENCE}", f"of them beyond {REFERENCE}'s 99 % bound"]
+    columns += ["used fixes >3 px off (%)"]
     body = [
         [r.pipeline, r.seeds, _m(r.median_m), _ci(r.low_m, r.high_m), _m(r.reference_m)]
-        + [f"{r.worse_seeds} of {r.seeds}", _pct(r.wrong_fraction)]
+        + [f"{r.worse_seeds} of {r.seeds}", str(r.beyond_seeds), _pct(r.wrong_fraction)]
         for r in rows.itertuples()
     ]
     return Table.build(columns, body)
@@ -140,7 +141,10 @@ def sweep_markdown(
             parts.append(
                 f"### {prefix}Error at the end of the outage, against {REFERENCE}\n\n"
                 f"Per seed, the pipeline's horizontal error when GNSS returns, against {REFERENCE} without "
-                "vision on the same flight and sensor noise; wrong fixes pooled over the seeds' used fixes.\n\n"
+                "vision on the same flight and sensor noise; wrong fixes pooled over the seeds' used fixes. "
+                f"A run that ended worse is also counted *beyond* when its estimate lay outside {REFERENCE}'s own "
+                f"99 % horizontal bound around {REFERENCE}'s estimate, a difference the vision-free filter's "
+                "uncertainty does not cover; inside it, the two ends are within what that filter itself claims.\n\n"
                 f"{_ends_table(cell_ends).to_markdown()}"
             )
         pairs = paired[paired["cell"] == cell] if len(paired) else paired

@@ -60,7 +60,9 @@ def sweep_frame(spec: SweepSpec, outcomes: Sequence[RunOutcome], runs_root: Path
     """One row per completed run x pipeline x phase (``all`` and each GNSS phase the run has), in the
     combination order: ``run``, ``cell``, one column per grid axis, ``seed``, ``scenario_hash``,
     ``pipeline``, ``phase``, ``rms_m`` (RMS horizontal error over the phase), ``end_m`` (error at the
-    end of the phase's first span, NaN for ``all`` and nominal), and the run's figures of ``table.csv``."""
+    end of the phase's first span, NaN for ``all`` and nominal) with the run's 99 % protection level
+    there (``end_hpl99_m``) and its estimate's distance from INS + GNSS's (``end_gap_m``), and the run's
+    figures of ``table.csv``."""
     rows: list[dict[str, object]] = []
     for run, outcome in zip(spec.runs, outcomes, strict=True):
         if outcome.error is not None:
@@ -80,6 +82,8 @@ def sweep_frame(spec: SweepSpec, outcomes: Sequence[RunOutcome], runs_root: Path
                         "phase": phase,
                         "rms_m": float(figures["rms_m" if phase == "all" else f"rms_{phase}_m"]),
                         "end_m": float(figures.get(f"end_{phase}_1_m", np.nan)),
+                        "end_hpl99_m": float(figures.get(f"end_{phase}_1_hpl99_m", np.nan)),
+                        "end_gap_m": float(figures.get(f"end_{phase}_1_gap_m", np.nan)),
                         **{k: float(figures[k]) for k in _RUN_FIGURES},
                     }
                 )
@@ -176,18 +180,24 @@ def outage_ends(frame: pd.DataFrame) -> pd.DataFrame:
     """Per cell and vision pipeline, over the seeds where it and :data:`REFERENCE` both ended the first
     outage: ``seeds``; the median error at the outage's end (``median_m`` with ``low_m`` / ``high_m``)
     and the reference's (``reference_m``); ``worse_seeds``, the seeds on which the pipeline ended it
-    further off than the reference; and over the seeds' used fixes, pooled, the share more than 3
-    grid px off (``wrong_fraction``). Empty when the runs have no outage or no reference run."""
+    further off than the reference, and of them ``beyond_seeds``, those on which its estimate also lay
+    beyond the reference's own 99 % horizontal bound (``end_gap_m`` above the reference's
+    ``end_hpl99_m``: a difference the vision-free filter itself does not explain); and over the seeds'
+    used fixes, pooled, the share more than 3 grid px off (``wrong_fraction``). Empty when the runs
+    have no outage or no reference run."""
     ends = frame[(frame["phase"] == "outage") & frame["end_m"].notna()]
     rows = []
     for cell, group in ends.groupby("cell", sort=False):
         by_seed = group.pivot(index="seed", columns="pipeline", values="end_m")
         if REFERENCE not in by_seed:
             continue
+        gap = group.pivot(index="seed", columns="pipeline", values="end_gap_m")
+        bound = group.pivot(index="seed", columns="pipeline", values="end_hpl99_m")[REFERENCE]
         for pipeline in dict.fromkeys(group["pipeline"]):
             if pipeline in (*UNPAIRED, REFERENCE):
                 continue
             both = by_seed[[pipeline, REFERENCE]].dropna()
+            worse = both.index[both[pipeline] > both[REFERENCE]]
             median, low, high = bootstrap(both[pipeline].to_numpy(), f"{cell}|{pipeline}|end")["median"]
             fixes = group[group["pipeline"] == pipeline]
             used = fixes["used"].sum()
@@ -200,7 +210,8 @@ def outage_ends(frame: pd.DataFrame) -> pd.DataFrame:
                     "low_m": low,
                     "high_m": high,
                     "reference_m": float(both[REFERENCE].median()) if len(both) else np.nan,
-                    "worse_seeds": int((both[pipeline] > both[REFERENCE]).sum()),
+                    "worse_seeds": len(worse),
+                    "beyond_seeds": int((gap.loc[worse, pipeline] > bound.loc[worse]).sum()),
                     "wrong_fraction": float(fixes["used_wrong"].sum() / used) if used > 0 else np.nan,
                 }
             )
