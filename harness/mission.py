@@ -13,6 +13,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from harness.errors import HarnessError, ScenarioError
@@ -244,7 +245,27 @@ def run_mission(scenario: Scenario, progress: Progress | None = None, workers: i
     """Fly once, render the frames and the sensors once, then run every navigation configuration.
 
     The navigation runs are independent once the frames and sensor records exist: with ``workers`` > 1
-    they run on that many forked processes (:mod:`harness.forked`), with the same results."""
+    they run on that many forked processes (:mod:`harness.forked`), with the same results. OpenCV runs
+    on one thread meanwhile (:func:`single_threaded_opencv`), so the results do not depend on the
+    machine's core count."""
+    with single_threaded_opencv():
+        return _run_mission(scenario, progress, workers)
+
+
+@contextmanager
+def single_threaded_opencv() -> Iterator[None]:
+    """OpenCV's thread pool set to one thread inside the block, restored after it. Some of its parallel
+    code paths are not thread-count invariant: the default scenario's Canny RMS error was 1.0363795 m
+    with 2 threads and 1.0363792 m with 1 (session 8), so a table would differ across machines."""
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(before)
+
+
+def _run_mission(scenario: Scenario, progress: Progress | None, workers: int) -> MissionResult:
     clock = StageClock()
     pipelines = _pipelines(scenario, CameraModel.from_config(scenario.camera))  # bad names fail before the flight
     with fly_and_render(scenario, clock, progress) as sortie:

@@ -14,7 +14,7 @@ import pytest
 from harness.errors import OutputError, ScenarioError
 from harness.eval.report import navigation_table, run_errors
 from harness.io.run_folder import write_run
-from harness.mission import run_mission
+from harness.mission import run_mission, single_threaded_opencv
 from harness.navigation import core_schedule
 from harness.resources import MAPS_DIR
 from harness.scenario import load_scenario
@@ -378,3 +378,20 @@ def test_a_busy_core_drops_frames_in_a_run_and_the_used_fixes_are_as_old_as_the_
     assert busy == [f.index for f in run.fixes if round((f.t_capture_s - t0) / 0.5) % 3]
     ages = [u.t_arrival_s - u.t_capture_s for u in run.solution.updates if u.kind == "vision"]
     assert ages and all(a == pytest.approx(1.2) for a in ages)
+
+
+def test_opencv_runs_on_one_thread_during_a_mission_and_gets_its_pool_back_after() -> None:
+    """Some OpenCV code paths are not thread-count invariant, so a mission pins its pool to one thread."""
+    import cv2
+
+    before = cv2.getNumThreads()
+    cv2.setNumThreads(2)
+    try:
+        with single_threaded_opencv():
+            assert cv2.getNumThreads() == 1
+        assert cv2.getNumThreads() == 2
+        with pytest.raises(RuntimeError), single_threaded_opencv():
+            raise RuntimeError("a failing run")
+        assert cv2.getNumThreads() == 2
+    finally:
+        cv2.setNumThreads(before)

@@ -96,15 +96,11 @@ def is_complete(folder: Path, scenario_hash: str, code: str) -> bool:
 def fly(task: RunTask) -> RunOutcome:
     """Fly one scenario and write its run folder and done-marker (the Dask task); idempotent.
 
-    The task computes on one thread, as Dask's nanny already makes numpy's BLAS do
-    (``OMP_NUM_THREADS=1``): OpenCV's own thread pool would otherwise take every core of the machine in
-    every worker process, and workers sized one per core would contend for them."""
-    import cv2
-
+    The task computes on one thread: Dask's nanny makes numpy's BLAS do so (``OMP_NUM_THREADS=1``) and
+    :func:`~harness.mission.run_mission` OpenCV, whose thread pool would otherwise take every core of
+    the machine in every worker process, and workers sized one per core would contend for them."""
     from harness.io.run_folder import write_run
     from harness.mission import run_mission
-
-    cv2.setNumThreads(1)
 
     scenario, stem = task.scenario, task.stem
     folder = task.runs_root / stem
