@@ -242,6 +242,8 @@ def test_outage_ends_count_the_seeds_a_pipeline_ends_worse_than_ins_gnss() -> No
     assert row.low_m <= row.median_m <= row.high_m
     assert row.wrong_fraction == pytest.approx((0 + 1 + 2 + 3) / 20)
     assert outage_ends(frame[frame["phase"] == "all"]).empty
+    older = frame.assign(end_gap_m=np.nan)  # run folders written before the gap column existed
+    assert np.isnan(outage_ends(older).iloc[0].beyond_seeds)
 
 
 # --- running on Dask ------------------------------------------------------------------------------

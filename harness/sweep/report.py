@@ -101,7 +101,8 @@ def _ends_table(rows: pd.DataFrame) -> Table:
     columns += ["used fixes >3 px off (%)"]
     body = [
         [r.pipeline, r.seeds, _m(r.median_m), _ci(r.low_m, r.high_m), _m(r.reference_m)]
-        + [f"{r.worse_seeds} of {r.seeds}", str(r.beyond_seeds), _pct(r.wrong_fraction)]
+        + [f"{r.worse_seeds} of {r.seeds}", "-" if math.isnan(r.beyond_seeds) else f"{r.beyond_seeds:.0f}"]
+        + [_pct(r.wrong_fraction)]
         for r in rows.itertuples()
     ]
     return Table.build(columns, body)

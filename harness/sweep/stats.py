@@ -182,9 +182,9 @@ def outage_ends(frame: pd.DataFrame) -> pd.DataFrame:
     and the reference's (``reference_m``); ``worse_seeds``, the seeds on which the pipeline ended it
     further off than the reference, and of them ``beyond_seeds``, those on which its estimate also lay
     beyond the reference's own 99 % horizontal bound (``end_gap_m`` above the reference's
-    ``end_hpl99_m``: a difference the vision-free filter itself does not explain); and over the seeds'
-    used fixes, pooled, the share more than 3 grid px off (``wrong_fraction``). Empty when the runs
-    have no outage or no reference run."""
+    ``end_hpl99_m``: a difference the vision-free filter itself does not explain; NaN for run folders
+    written before those columns existed); and over the seeds' used fixes, pooled, the share more than
+    3 grid px off (``wrong_fraction``). Empty when the runs have no outage or no reference run."""
     ends = frame[(frame["phase"] == "outage") & frame["end_m"].notna()]
     rows = []
     for cell, group in ends.groupby("cell", sort=False):
@@ -211,8 +211,15 @@ def outage_ends(frame: pd.DataFrame) -> pd.DataFrame:
                     "high_m": high,
                     "reference_m": float(both[REFERENCE].median()) if len(both) else np.nan,
                     "worse_seeds": len(worse),
-                    "beyond_seeds": int((gap.loc[worse, pipeline] > bound.loc[worse]).sum()),
+                    "beyond_seeds": _beyond(gap.loc[worse, pipeline], bound.loc[worse]),
                     "wrong_fraction": float(fixes["used_wrong"].sum() / used) if used > 0 else np.nan,
                 }
             )
     return pd.DataFrame(rows)
+
+
+def _beyond(gap_m: pd.Series, bound_m: pd.Series) -> float:
+    """How many of the seeds lie beyond the bound; NaN when a run folder predates the two columns."""
+    if gap_m.isna().any() or bound_m.isna().any():
+        return np.nan
+    return float((gap_m > bound_m).sum())
