@@ -61,7 +61,7 @@ typecheck: $(STAMP)
 	$(BIN)/mypy harness
 
 pytest: $(STAMP) test-tools
-	$(BIN)/python -m pytest -q -n 2
+	$(BIN)/python -m pytest -q -n 2 --durations=15
 
 test: lint typecheck pytest
 
