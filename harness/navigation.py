@@ -389,12 +389,13 @@ def vision_free_separation(
 
 def _estimate_guard(separation: SolutionSeparation, enu: EnuFrame, registration_sigma_m: float) -> VisionGuard:
     """The filter's vision guard: an update may not move the estimate outside the vision-free
-    solution's bound (:meth:`~harness.vision.integrity.SolutionSeparation.allows_update`), the map's
-    registration (m, per axis) allowed on top."""
-    other = np.eye(2) * registration_sigma_m**2
+    solution's bound (:meth:`~harness.vision.integrity.SolutionSeparation.allows_update`), with the
+    estimate's own covariance before the update and the map's registration (m, per axis) on top."""
+    registration = np.eye(2) * registration_sigma_m**2
 
-    def allows(t_s: float, before: tuple[float, float], after: tuple[float, float]) -> bool:
-        return separation.allows_update(t_s, enu.ground_en_m(*before)[::-1], enu.ground_en_m(*after)[::-1], other)
+    def allows(t_s: float, before: tuple[float, float], after: tuple[float, float], cov_ne_m2: np.ndarray) -> bool:
+        before_ne, after_ne = enu.ground_en_m(*before)[::-1], enu.ground_en_m(*after)[::-1]
+        return separation.allows_update(t_s, before_ne, after_ne, cov_ne_m2 + registration)
 
     return allows
 

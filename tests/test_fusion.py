@@ -465,11 +465,11 @@ def test_a_vision_update_the_guard_refuses_leaves_no_trace_and_keeps_its_chain(t
     re-acquires at once."""
     baro = baro_measurements(simulate_baro(truth, seed=11))
     fixes = _offset_fixes(truth, 60.0, 80.0)
-    asked: list[tuple[float, tuple[float, float], tuple[float, float]]] = []
+    asked: list[tuple[float, tuple[float, float], tuple[float, float], np.ndarray]] = []
 
-    def refuse_60_to_70(t_s: float, before: tuple[float, float], after: tuple[float, float]) -> bool:
+    def refuse_60_to_70(t_s: float, before: tuple[float, float], after: tuple[float, float], cov: np.ndarray) -> bool:
         if t_s >= 60.0:
-            asked.append((t_s, before, after))
+            asked.append((t_s, before, after, cov.copy()))
         return not 60.0 <= t_s < 70.0
 
     free = _guarded(truth, [*baro, *fixes], None)
@@ -488,10 +488,14 @@ def test_a_vision_update_the_guard_refuses_leaves_no_trace_and_keeps_its_chain(t
     right_only = _guarded(truth, [*baro, *(m for m in fixes if m.t_capture_s < 60.0)], None)
     i = int(np.searchsorted(guarded.t_s, 69.9))
     assert guarded.lat_rad[i] == right_only.lat_rad[i] and guarded.lon_rad[i] == right_only.lon_rad[i]
-    # the guard is asked with the estimate before and after the update, which the wrong fix moves north
-    t_s, before, after = asked[0]
+    # the guard is asked with the estimate before and after the update, which the wrong fix moves north,
+    # and the horizontal covariance before it (a few metres: the filter was tracking good fixes)
+    t_s, before, after, cov = asked[0]
     assert 60.0 < t_s < 62.0
     assert ned_offset(before[0], before[1], 0.0, after[0], after[1], 0.0)[0] > 20.0
+    i = int(np.searchsorted(right_only.t_s, t_s))
+    np.testing.assert_allclose(cov, right_only.pos_cov[i, 0:2, 0:2], rtol=0.2)
+    assert 0.5 < math.sqrt(cov[0, 0]) < 5.0
 
 
 def test_the_spoofing_monitor_starts_afresh_when_gnss_resets_the_position(truth: Trajectory) -> None:

@@ -62,8 +62,8 @@ its first and last innovations disagree at the same bound, the steady drift a sp
 makes. Measured over 6 seeds of the Brandenburg scenario (session 6): without that condition the
 SVR pipeline re-acquired 14 times with GNSS present, and one seed ended its outage 473 m off
 against 35 m for INS + GNSS. A caller may also give a *vision guard* (``vision_guard``), asked before
-each vision update the gate would apply whether the estimate may move that way: the harness refuses an
-update that would take the estimate outside the vision-free solution's bound
+each re-acquisition whether the estimate may move that way: the harness refuses one that would take
+the estimate outside the vision-free solution's bound
 (:meth:`harness.vision.integrity.SolutionSeparation.allows_update`).
 
 Latency (``latency_mode``): ``"replay"`` (default) keeps the last ``replay_window_s`` of epochs
@@ -154,9 +154,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
-VisionGuard = Callable[[float, tuple[float, float], tuple[float, float]], bool]
+VisionGuard = Callable[[float, tuple[float, float], tuple[float, float], FloatArray], bool]
 """Whether a vision update may move the horizontal position from ``before`` to ``after`` ((lat, lon) rad)
-at state time ``t_s`` (s): see :class:`StreamingFilter`'s ``vision_guard``."""
+at state time ``t_s`` (s), the filter's horizontal covariance before it being ``cov_ne`` ((2, 2) north,
+east, m^2): see :class:`StreamingFilter`'s ``vision_guard``."""
 _KINDS = KINDS
 _GNSS_KINDS = ("gnss", "gnss_vel")
 _DIM = DIM
@@ -356,9 +357,12 @@ class StreamingFilter:
     ``init_bias`` = (accelerometer m/s^2, gyro rad/s), body axes, or zero. Measurements arriving
     after the last epoch of the IMU record are never processed (nor logged).
 
-    ``vision_guard``, when given, is asked before every vision update the gate would apply (accepted
-    or reacquired) whether the horizontal position may move as the update would move it; a refused
-    fix is logged "estimate separated" and counts as rejected (its chain is kept). It is asked again
+    ``vision_guard``, when given, is asked before every vision re-acquisition whether the horizontal
+    position may move as the update would move it (with the horizontal covariance before the update,
+    not inflated by the re-acquisition); a refused fix is logged "estimate separated" and counts as
+    rejected (its chain is kept, so the next consistent fix asks again). Fixes that pass the gate are
+    not asked: on cross-date-brandenburg seed 5 asking them too refused four correct Canny fixes of a
+    filter that had drifted 30 m before the outage, and its outage end went from 19.2 m to 57.7 m. It is asked again
     on every replay, so it must be a pure function of its arguments.
     """
 
@@ -689,12 +693,11 @@ class StreamingFilter:
             ph = p @ h.T
             s_inv = _inv(h @ ph + m.cov)
         gain = ph @ s_inv
-        if kind == "vision" and reason in ("accepted", "reacquired") and self._vision_guard is not None:
+        if reason == "reacquired" and self._vision_guard is not None:
             after = offset_geodetic(float(self._x[0]), float(self._x[1]), float(self._x[2]), (gain @ y)[0:3])
-            if not self._vision_guard(t_apply, (float(self._x[0]), float(self._x[1])), (after[0], after[1])):
-                # refused: the fix counts as rejected (a re-acquisition keeps its chain for the next fix)
-                chain = book.vision_chain if reason == "accepted" else chain
-                reason = "estimate separated"
+            before = (float(self._x[0]), float(self._x[1]))
+            if not self._vision_guard(t_apply, before, (after[0], after[1]), self._p[0:2, 0:2]):
+                reason = "estimate separated"  # the fix counts as rejected and its chain is kept
         if reason == "reacquired":
             chain = ()
         if count != book.rejections[k]:

@@ -92,8 +92,8 @@ class UpdateRecord:
     replay, its arrival otherwise), its NIS and degrees of freedom, and the decision: ``reason`` is
     "accepted", "gated" (rejected by the chi-square gate), "reset" (applied after repeated
     rejections, the observed variances inflated), "reacquired" (a vision fix that completed a chain
-    of mutually consistent rejected fixes, applied likewise), "estimate separated" (a vision fix the gate
-    would have applied, refused by the filter's vision guard), "spoofing" (excluded by the monitor)
+    of mutually consistent rejected fixes, applied likewise), "estimate separated" (a vision re-acquisition
+    refused by the filter's vision guard), "spoofing" (excluded by the monitor)
     or "stale" (older than the replay window; ``nis`` NaN)."""
 
     t_capture_s: float

@@ -310,9 +310,9 @@ class SolutionSeparation:
         ``after_ne_m`` (north/east m) at state time ``t_s`` (s): it may unless the new position lies
         outside the vision-free solution's bound, ``d^T (P_0 + other_m2)^-1 d`` above the gate with
         ``d = after - p_0``, and further outside than the old one (an update that brings a drifted
-        estimate back towards the bound is allowed). ``other_m2`` (2, 2): what may offset a correct
-        estimate from the truth beyond ``P_0`` (the map's registration), m^2. Untested while GNSS
-        positions arrive, like :meth:`check`."""
+        estimate back towards the bound is allowed). ``other_m2`` (2, 2): what else separates a correct
+        estimate from ``p_0`` (its own covariance before the update, the map's registration), m^2.
+        Untested while GNSS positions arrive, like :meth:`check`."""
         i = self._reference(t_s)
         if i is None:
             return True
