@@ -160,6 +160,7 @@ at state time ``t_s`` (s), the filter's horizontal covariance before it being ``
 east, m^2): see :class:`StreamingFilter`'s ``vision_guard``."""
 _KINDS = KINDS
 _GNSS_KINDS = ("gnss", "gnss_vel")
+_APPLIED = ("accepted", "reset", "reacquired")  # update reasons that change the state
 _DIM = DIM
 _OBSERVED = {"gnss": [0, 1, 2], "gnss_vel": [3, 4, 5], "baro": [2], "vision": [0, 1]}
 _H = {kind: np.eye(15)[idx] * (-1.0 if kind == "baro" else 1.0) for kind, idx in _OBSERVED.items()}  # at dt = 0
@@ -362,8 +363,8 @@ class StreamingFilter:
     not inflated by the re-acquisition); a refused fix is logged "estimate separated" and counts as
     rejected (its chain is kept, so the next consistent fix asks again). Fixes that pass the gate are
     not asked: on cross-date-brandenburg seed 5 asking them too refused four correct Canny fixes of a
-    filter that had drifted 30 m before the outage, and its outage end went from 19.2 m to 57.7 m. It is asked again
-    on every replay, so it must be a pure function of its arguments.
+    filter that had drifted 30 m before the outage, and its outage end went from 19.2 m to 57.7 m.
+    It is asked again on every replay, so it must be a pure function of its arguments.
     """
 
     def __init__(
@@ -692,8 +693,8 @@ class StreamingFilter:
             p[idx, idx] += y**2
             ph = p @ h.T
             s_inv = _inv(h @ ph + m.cov)
-        gain = ph @ s_inv
-        if reason == "reacquired" and self._vision_guard is not None:
+        gain = ph @ s_inv if reason in _APPLIED else None
+        if reason == "reacquired" and gain is not None and self._vision_guard is not None:
             after = offset_geodetic(float(self._x[0]), float(self._x[1]), float(self._x[2]), (gain @ y)[0:3])
             before = (float(self._x[0]), float(self._x[1]))
             if not self._vision_guard(t_apply, before, (after[0], after[1]), self._p[0:2, 0:2]):
@@ -709,9 +710,9 @@ class StreamingFilter:
         if kind == "gnss" and reason == "reset" and not book.flagged:
             # the state jumps: the innovations that follow are not white, so the monitor starts afresh
             book = book._replace(windows=_EMPTY_WINDOWS, sums=_ZERO_SUMS, stats=(0.0, 0.0))
-        applied = reason in ("accepted", "reset", "reacquired")
+        applied = reason in _APPLIED
         self._book = book
-        if applied:
+        if applied and gain is not None:
             self._p = p
             self._correct(y, h, gain, m.cov)
         self._records[q.seq] = UpdateRecord(
