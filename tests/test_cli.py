@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from .conftest import REPO
-from .test_mission import SHORT
+from .test_mission import NO_FILES, SHORT
 
 
 def _harness(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -114,7 +114,7 @@ def test_a_run_without_a_single_usable_frame_says_so_and_exits_3(tmp_path: Path)
     """A 120 degree lens over a 1 km tile: every footprint leaves the tile, so no vision pipeline uses a
     fix; the run warns in its table and on stderr and exits 3, or 0 with --allow-empty."""
     scenario = tmp_path / "wide.toml"
-    scenario.write_text(SHORT.format(seed=2).replace("[camera]\n", "[camera]\nfov_deg = 120.0\n"))
+    scenario.write_text(SHORT.format(seed=2).replace("[camera]\n", "[camera]\nfov_deg = 120.0\n") + NO_FILES)
     runs = tmp_path / "runs"
     proc = _harness("run", str(scenario), "--results", str(runs), "--quiet", cwd=REPO)
     assert proc.returncode == 3, proc.stderr
@@ -252,7 +252,9 @@ def test_an_unwritable_output_is_a_clear_error(tmp_path: Path) -> None:
 )
 def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
     scenario = tmp_path / "short.toml"
-    scenario.write_text(SHORT.format(seed=3).replace('compare = ["svr-float", "canny/ccorr"]', 'compare = ["sobel"]'))
+    scenario.write_text(
+        SHORT.format(seed=3).replace('compare = ["svr-float", "canny/ccorr"]', 'compare = ["sobel"]') + NO_FILES
+    )
     out = tmp_path / "hw.md"
     proc = subprocess.run(
         [sys.executable, "-m", "harness", "hardware", str(scenario), "--out", str(out), "--quiet"],

@@ -13,6 +13,7 @@ from harness.flight.trajectory import Trajectory
 from harness.rng import generator
 from harness.sensors.baro import simulate_baro
 from harness.sensors.imu import GRADES, ImuGrade, get_grade, recorded_imu, simulate_imu
+from harness.sensors.recursion import first_order_recursion
 
 DEG = math.pi / 180.0
 G0 = 9.80665
@@ -286,3 +287,16 @@ def test_sampling_clock_defaults_and_slow_rates() -> None:
     assert imu.rate_hz == 200.0 and len(imu) == 801 and imu.t_s[0] == 5.0 and imu.t_s[-1] == pytest.approx(9.0)
     slow = simulate_imu(traj, "ideal", 0.5, seed=0)  # any positive rate
     np.testing.assert_allclose(slow.t_s, [0.0, 2.0, 4.0])
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.5, math.exp(-0.005 / 300.0), 1.0 - 1e-9])
+def test_first_order_recursion_equals_lfilter_bit_for_bit(phi: float) -> None:
+    """The numba recursion stands in for scipy.signal.lfilter (which it must equal exactly, or every
+    reference table moves): from zero, and from a given previous output as lfilter's ``zi``."""
+    from scipy.signal import lfilter
+
+    x = np.random.default_rng(7).standard_normal((5000, 3))
+    assert np.array_equal(first_order_recursion(x, phi), lfilter([1.0], [1.0, -phi], x, axis=0))
+    previous = np.array([0.3, -1.2, 2.5])
+    expected, _ = lfilter([1.0], [1.0, -phi], x, axis=0, zi=(phi * previous)[None, :])
+    assert np.array_equal(first_order_recursion(x, phi, previous), expected)

@@ -35,6 +35,8 @@ rate_hz = 2.0
 [pipelines]
 compare = ["svr-float", "canny/ccorr"]
 """
+NO_FILES = "[output]\nrerun = false\nplots = false\n"
+"""Appended to SHORT by tests that read only the tables: no Rerun recording, no plots (about 6 s a run)."""
 
 
 def _scenario(tmp_path: Path, seed: int = 3, text: str = SHORT) -> Path:
@@ -305,7 +307,7 @@ def test_run_uses_the_model_given_with_model(tmp_path: Path) -> None:
     other = dict(shipped, bias=shipped["bias"] + 0.3, intercept=shipped["intercept"] + 0.3)  # more windows are edges
     (tmp_path / "other.json").write_text(json.dumps(other))
     scenario = _scenario(
-        tmp_path, 3, SHORT.replace('compare = ["svr-float", "canny/ccorr"]', 'compare = ["svr-float"]')
+        tmp_path, 3, SHORT.replace('compare = ["svr-float", "canny/ccorr"]', 'compare = ["svr-float"]') + NO_FILES
     )
     tables = []
     for extra in ([], ["--model", str(tmp_path / "other.json")]):

@@ -131,3 +131,16 @@ def test_installed_runs_an_rtl_scenario_from_another_folder(installed: Path, tmp
     assert "rtl-N1" in proc.stdout
     (folder,) = (tmp_path / "out").iterdir()
     assert (folder / "table.md").is_file()
+
+
+def test_a_run_does_not_import_what_it_does_not_use() -> None:
+    """scipy.signal (with scipy.stats and scipy.interpolate), scikit-learn, cocotb, Rerun and matplotlib
+    add about 4 s to every start of the harness; a run imports them only when it trains, simulates RTL,
+    scintillates, records or plots."""
+    heavy = ("scipy.signal", "scipy.stats", "scipy.interpolate", "sklearn", "cocotb", "rerun", "matplotlib")
+    code = (
+        "import sys, harness.cli, harness.mission, harness.io.run_folder, harness.sensors.gnss.setup; "
+        f"print(' '.join(m for m in {heavy!r} if m in sys.modules))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert proc.stdout.strip() == ""

@@ -38,8 +38,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline, make_smoothing_spline
-from scipy.spatial.transform import Rotation, RotationSpline
 
 from harness.errors import FlightError
 from harness.flight.trajectory import Trajectory
@@ -362,6 +360,10 @@ def log_trajectory(
 ) -> Trajectory:
     """The truth trajectory of the log over [start_s, end_s] (log time, s; end None = the log's end),
     sampled at ``truth_rate_hz`` (Hz) from 0 s at ``start_s`` (see the module docstring)."""
+    # imported here: scipy's interpolation modules add about a second to every start of the harness
+    from scipy.interpolate import CubicSpline, make_smoothing_spline
+    from scipy.spatial.transform import Rotation, RotationSpline
+
     start, end = _window(log, start_s, end_s, max_gap_s)
     n = int(math.floor((end - start) * truth_rate_hz + 1e-9)) + 1
     if n < 2:

@@ -103,7 +103,6 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.stats import chi2
 
 from harness.flight.trajectory import Trajectory, TrajectoryPoint
 from harness.fusion.error_states import ErrorStates, augment, propagate_errors
@@ -132,6 +131,7 @@ from harness.fusion.strapdown import (
     rotation_matrix,
     rpy_from_dcm,
 )
+from harness.probability import chi2_quantile
 from harness.sensors.camera import rotation_body_to_ned
 from harness.sensors.imu import ImuData, ImuGrade, get_grade
 
@@ -406,10 +406,10 @@ class StreamingFilter:
         self._f_scale = np.where(np.arange(len(_F_INDEX)) < 22, self._period, -self._period)  # F T; the C blocks are -C
         self._eye = np.eye(_N)
         self._eyes: dict[int, FloatArray] = {}
-        self._gate = {m: float(chi2.ppf(config.gate_probability, m)) for m in (1, 2, 3)}
-        self._vision_consistency = float(chi2.ppf(config.vision_consistency_probability, _DIM["vision"]))
+        self._gate = {m: chi2_quantile(config.gate_probability, m) for m in (1, 2, 3)}
+        self._vision_consistency = chi2_quantile(config.vision_consistency_probability, _DIM["vision"])
         dims = [sl.stop for sl in _MONITORED]
-        self._spoof_flag = [float(chi2.ppf(1.0 - config.spoof_false_alarm, d)) for d in dims]
+        self._spoof_flag = [chi2_quantile(1.0 - config.spoof_false_alarm, d) for d in dims]
         self._spoof_readmit = [self._gate[d] for d in dims]  # hysteresis: back under the 99 % gate
         nan = math.nan
         self._book = _Book(

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 from harness.eval.frames import fixes_frame, gnss_frame, navigation_frame, timeseries_frame, updates_frame
-from harness.eval.plots import plot_cdf, plot_errors, plot_gnss, plot_stanford, plot_track
 from harness.eval.report import (
     RunErrors,
     compute_table,
@@ -23,7 +22,6 @@ from harness.eval.report import (
 from harness.flight.trajectory import save_npz
 from harness.geo.tile import MapTile
 from harness.io.mavlink_out import write_tlog
-from harness.io.rerun_log import RunRecorder
 from harness.io.results import (
     environment,
     free_run_dir,
@@ -51,6 +49,8 @@ def _frames_csv(frames: list[CameraFrame]) -> str:
 def record_run(result: MissionResult, errors: list[RunErrors], tile: MapTile, path: Path) -> None:
     """The run's Rerun recording: map, truth, vehicle and camera, estimated tracks with their error and
     3-sigma series, GNSS, frames, fixes, events, and the blueprint it opens with."""
+    from harness.io.rerun_log import RunRecorder  # rerun is imported only when a recording is written
+
     scenario = result.scenario
     recorder = RunRecorder(
         path, result.enu, tile, scenario.name, scenario.content_hash(), geo=scenario.map.source == "file"
@@ -141,6 +141,8 @@ def write_run(
         save_npz(result.flight.trajectory, folder / "truth.npz")
         with MapTile.open(result.map_path, result.map_crs) as tile:
             if scenario.output.plots:
+                from harness.eval.plots import plot_cdf, plot_errors, plot_gnss, plot_stanford, plot_track
+
                 plots = folder / "plots"
                 plots.mkdir()
                 with result.clock.stage("plots"):

@@ -38,10 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import lfilter
 
 from harness.flight.trajectory import Trajectory
 from harness.rng import generator
+from harness.sensors.recursion import first_order_recursion
 
 __all__ = ["ImuGrade", "ImuData", "GRADES", "get_grade", "recorded_imu", "simulate_imu", "gauss_markov"]
 
@@ -192,7 +192,7 @@ def gauss_markov(rng: np.random.Generator, n: int, ncols: int, sigma: float, tau
     drive = rng.standard_normal((n, ncols))
     drive[0] *= sigma
     drive[1:] *= sigma * math.sqrt(-math.expm1(-2.0 * dt_s / tau_s))
-    return np.asarray(lfilter([1.0], [1.0, -phi], drive, axis=0))
+    return first_order_recursion(drive, phi)
 
 
 def _error_matrix(rng: np.random.Generator, scale_factor: float, misalignment_rad: float) -> FloatArray:

@@ -78,7 +78,8 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.stats import chi2
+
+from harness.probability import chi2_quantile
 
 __all__ = [
     "CHI2_2_95",
@@ -94,8 +95,8 @@ __all__ = [
     "attitude_offset_ne_m",
 ]
 
-CHI2_2_95 = float(chi2.ppf(0.95, 2))  # 5.991: the 95 % ellipse of a 2-D Gaussian
-CHI2_2_99 = float(chi2.ppf(0.99, 2))  # 9.210
+CHI2_2_95 = chi2_quantile(0.95, 2)  # 5.991: the 95 % ellipse of a 2-D Gaussian
+CHI2_2_99 = chi2_quantile(0.99, 2)  # 9.210
 HPL_99_FACTOR = math.sqrt(CHI2_2_99)  # 3.035
 WRONG_FIX_PX = 3.0  # a used fix further than this many matching-grid pixels from the truth is wrong
 SEPARATION_PROBABILITY = 0.999  # chi-square gate of a fix against the vision-free solution (13.82, 2 dof)
@@ -178,7 +179,7 @@ class FixCorroborator:
 
     def __init__(self, config: CorroborationConfig | None = None) -> None:
         self.config = config or CorroborationConfig()
-        self._gate = float(chi2.ppf(self.config.probability, 2))
+        self._gate = chi2_quantile(self.config.probability, 2)
         self._held: deque[_Held] = deque()
         self._t_s = -math.inf
         self._v_ne_mps = np.zeros(2)
@@ -289,7 +290,7 @@ class SolutionSeparation:
     @cached_property
     def gate(self) -> float:
         """The chi-square bound of ``d^T S^-1 d`` (2 dof)."""
-        return float(chi2.ppf(self.probability, 2))
+        return chi2_quantile(self.probability, 2)
 
     def check(self, t_s: float, z_ne_m: np.ndarray, cov_ne_m2: np.ndarray, other_m2: np.ndarray) -> tuple[bool, str]:
         """Whether a fix (capture time s, north/east m, covariance m^2) agrees with the vision-free

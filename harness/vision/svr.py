@@ -22,12 +22,9 @@ import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import sklearn
-from sklearn.model_selection import GridSearchCV, KFold
-from sklearn.svm import SVR
 
 from harness.errors import HarnessError
 from harness.geo.synthetic import SyntheticTileSpec, render_synthetic_pair
@@ -35,6 +32,9 @@ from harness.resources import DATA_DIR
 from harness.rng import generator
 from harness.vision.preprocess import binarise, to_gray
 from harness.vision.windows import all_patterns, pattern_index, windows_of
+
+if TYPE_CHECKING:  # scikit-learn is imported only to train (it adds about a second to every start)
+    from sklearn.svm import SVR
 
 __all__ = [
     "TrainingConfig",
@@ -264,6 +264,9 @@ class KernelResult:
 
 def train_kernels(dataset: Dataset, seed: int) -> tuple[list[KernelResult], SVR]:
     """Grid-search each kernel, score it on the test set, return the results and the fitted RBF model."""
+    from sklearn.model_selection import GridSearchCV, KFold
+    from sklearn.svm import SVR
+
     results = []
     fitted_rbf: SVR | None = None
     patterns = all_patterns()
@@ -351,4 +354,6 @@ def kernel_table_rows(results: list[KernelResult]) -> list[tuple[str, ...]]:
 
 def training_summary(config: TrainingConfig) -> dict[str, Any]:
     """The training configuration as written beside the model."""
+    import sklearn
+
     return asdict(config) | {"sklearn": sklearn.__version__}

@@ -55,7 +55,6 @@ from typing import Literal, cast, get_args
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from harness.flight.trajectory import Trajectory
 from harness.rng import generator
@@ -100,6 +99,7 @@ from harness.sensors.gnss.scintillation import (
     slant_s4,
     track_lock,
 )
+from harness.sensors.recursion import first_order_recursion
 
 __all__ = [
     "Phase",
@@ -266,8 +266,8 @@ def _gauss_markov(n: int, dt_s: float, tau_s: float, rng: np.random.Generator) -
     """Unit-variance first-order Gauss-Markov series (n,), started in its stationary distribution."""
     a = math.exp(-dt_s / tau_s)
     draws = rng.standard_normal(n + 1)
-    y, _ = signal.lfilter([math.sqrt(1.0 - a * a)], [1.0, -a], draws[1:], zi=[a * draws[0]])
-    return np.asarray(y, dtype=np.float64)
+    drive = math.sqrt(1.0 - a * a) * draws[1:, None]
+    return first_order_recursion(drive, a, np.array([draws[0]]))[:, 0]
 
 
 def _hours_in(local_time_h: FloatArray, start_h: float, end_h: float) -> BoolArray:

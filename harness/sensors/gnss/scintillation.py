@@ -28,7 +28,6 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import signal
 
 __all__ = [
     "BUTTERWORTH_BETA",
@@ -135,6 +134,8 @@ def _unit_field(
     n: int, tau0_s: float, rng: np.random.Generator, rate_hz: float, oversample: int
 ) -> NDArray[np.complex128]:
     """``n`` samples at ``rate_hz`` of the filtered, sub-sample-averaged field, E|xi|^2 = 1."""
+    from scipy import signal  # imported here: scipy.signal adds about 2 s to every start (harness.sensors.recursion)
+
     fs = rate_hz * oversample
     b, a = signal.butter(2, butterworth_cutoff_hz(tau0_s), fs=fs)
     warm = math.ceil(_WARMUP_TAU0 * tau0_s * fs)

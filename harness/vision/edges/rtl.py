@@ -15,7 +15,6 @@ from functools import partial
 import numpy as np
 
 from harness.errors import HarnessError
-from harness.hw.cosim import Characterisation, CosimError, characterise, stream_image
 from harness.hw.timing import ARCHITECTURES, Architecture
 from harness.vision.edges.base import DetectorSpec, WindowDetector, inner_mask, register, restrict_to_mask
 from harness.vision.preprocess import binarise
@@ -54,7 +53,9 @@ def rtl_detector(arch: Architecture, model: SvrModel) -> WindowDetector:
         raise HarnessError(
             f"pipeline {detector_name(arch)} needs GHDL to simulate the VHDL; install it (e.g. 'apt-get install ghdl')"
         )
-    result: Characterisation = characterise(arch.id, model)
+    from harness.hw.cosim import characterise  # cocotb is imported only when an rtl-* pipeline runs
+
+    result = characterise(arch.id, model)
     decisions = result.decisions
 
     def classify(windows: np.ndarray) -> np.ndarray:
@@ -79,6 +80,8 @@ class StreamedRtlDetector(WindowDetector):
         binary = binarise(gray, None if mask is None else inner_mask(mask))
         edges = apply_truth_table(binary, self.truth_table)
         if self.calls % self.every == 0:
+            from harness.hw.cosim import CosimError, stream_image
+
             streamed = stream_image(binary, self.arch_id, self.model)
             if not np.array_equal(streamed, edges):
                 raise CosimError(
