@@ -649,8 +649,10 @@ def test_spoofing_monitor_flags_a_consistent_drag_rolls_back_and_readmits() -> N
     quantile (chi2_3: 21.1) within 10 s; GNSS is excluded from the start of the suspicious window (at most
     spoof_window = 50 epochs, 10 s, back) and readmitted once full windows of both kinds collected since
     the detection are back under their 99 % gates (the drag has ended by then). Watching the horizontal position instead
-    also flags it; without the monitor nothing is flagged, nor without a drag."""
-    watched = spoofed_run(FilterConfig(), 0.1)
+    also flags it; without the monitor nothing is flagged, nor without a drag. The monitor watches from the
+    start here (``spoof_settle_s = 0``: the filter starts at rest on the truth, with nothing to settle)."""
+    settled = 0.0
+    watched = spoofed_run(FilterConfig(spoof_settle_s=settled), 0.1)
     assert 15.0 < watched.spoof_detected_s < 25.0
     flagged = [u for u in watched.updates if u.reason == "spoofing"]
     assert flagged and {u.kind for u in flagged} == {"gnss", "gnss_vel"}
@@ -660,11 +662,11 @@ def test_spoofing_monitor_flags_a_consistent_drag_rolls_back_and_readmits() -> N
     readmitted = max(u.t_capture_s for u in flagged)
     assert watched.spoof_detected_s + 10.0 - 0.4 <= readmitted < 36.0  # a full window after the detection
     assert all(u.reason == "accepted" for u in watched.updates if u.t_capture_s > readmitted + 0.2)
-    position = spoofed_run(FilterConfig(spoof_kinds=("gnss",)), 0.1)
+    position = spoofed_run(FilterConfig(spoof_kinds=("gnss",), spoof_settle_s=settled), 0.1)
     assert 15.0 < position.spoof_detected_s < 30.0 and position.spoof_detected_s != watched.spoof_detected_s
     blind = spoofed_run(FilterConfig(spoof_kinds=()), 0.1)
     assert math.isnan(blind.spoof_detected_s) and not any(u.reason == "spoofing" for u in blind.updates)
-    nominal = spoofed_run(FilterConfig(), 0.0)
+    nominal = spoofed_run(FilterConfig(spoof_settle_s=settled), 0.0)
     assert math.isnan(nominal.spoof_detected_s) and not any(u.reason == "spoofing" for u in nominal.updates)
 
 

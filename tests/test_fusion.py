@@ -19,6 +19,7 @@ from scipy.stats import chi2
 from harness.flight.jsbsim_flight import Waypoint, fly_waypoints
 from harness.flight.trajectory import Trajectory
 from harness.fusion import (
+    ErrorTerm,
     FilterConfig,
     Measurement,
     NavSolution,
@@ -30,7 +31,7 @@ from harness.fusion import (
     perturbed_init,
     run_filter,
 )
-from harness.fusion.strapdown import ned_offset, offset_geodetic
+from harness.fusion.strapdown import X_SIZE, ned_offset, offset_geodetic
 from harness.rng import generator
 from harness.sensors.baro import simulate_baro
 from harness.sensors.imu import GRADES, ImuData, ImuGrade, simulate_imu
@@ -498,11 +499,13 @@ def test_a_vision_update_the_guard_refuses_leaves_no_trace_and_keeps_its_chain(t
     assert 0.5 < math.sqrt(cov[0, 0]) < 5.0
 
 
-def test_the_spoofing_monitor_starts_afresh_when_gnss_resets_the_position(truth: Trajectory) -> None:
+def test_the_spoofing_monitor_settles_after_a_reset_and_after_an_outage(truth: Trajectory) -> None:
     """A persistent 112 m jump at 80 s: four gated GNSS positions, then a reset. The state jumps there, so
-    the innovations that follow are not white: the monitor empties its windows (on the Ucayali scenario,
-    seed 2, a reset after an outage was followed by a false drag-off alarm that excluded GNSS for the
-    rest of the flight)."""
+    the innovations that follow are not white: the monitor empties its windows and sits out for
+    ``spoof_settle_s`` (on the Ucayali scenario, seed 2, a reset after an outage was followed by a false
+    drag-off alarm that excluded GNSS for the rest of the flight). Likewise when GNSS returns after an
+    outage (cross-date-formello seed 1 flagged GNSS 0.6 s after it returned, INS + GNSS included)."""
+    settle = FilterConfig().spoof_settle_s
     jump = np.array([75.0 * GNSS_SIGMA_M[0], 0.0, 0.0])
     measurements = []
     for m in gnss(truth, 3):
@@ -514,10 +517,62 @@ def test_the_spoofing_monitor_starts_afresh_when_gnss_resets_the_position(truth:
     for m in measurements:
         flt.add(m)
     flt.advance_to(80.7)
-    velocity_window = flt._book.windows[1]
-    assert len(velocity_window) == FilterConfig().spoof_window  # full before the reset
+    assert len(flt._book.windows[1]) == FilterConfig().spoof_window  # full before the reset
     flt.advance_to(80.9)
     reasons = [u.reason for u in flt.solution().updates if u.kind == "gnss" and u.t_capture_s >= 80.0]
     assert reasons == ["gated", "gated", "gated", "gated", "reset"]
-    assert len(flt._book.windows[1]) == 1  # the velocity of the reset epoch only
-    assert flt._book.windows[0] == ()
+    flt.advance_to(80.8 + settle - 0.3)
+    assert flt._book.windows == ((), ())  # still settling
+    flt.advance_to(80.8 + settle + 2.0)
+    assert 5 <= len(flt._book.windows[1]) <= 12  # watching again: about 2 s of 5 Hz velocity
+
+    returned = StreamingFilter(ins(truth, "industrial", 3), truth.at(0.0), FilterConfig())
+    for m in gnss(truth, 3, outage=(40.0, 70.0)):
+        returned.add(m)
+    returned.advance_to(70.0 + settle - 0.3)
+    assert returned._book.windows == ((), ())
+    returned.advance_to(70.0 + settle + 2.0)
+    assert 5 <= len(returned._book.windows[1]) <= 12
+    assert math.isnan(returned.solution().spoof_detected_s)
+
+
+def test_with_gnss_in_use_a_vision_fix_calibrates_its_own_errors_and_leaves_the_navigation_to_gnss(
+    truth: Trajectory,
+) -> None:
+    """2 Hz fixes 6 m north of the truth (a map registration error of 5 m per axis, as error states), GNSS
+    until an outage at 40 s. While GNSS is in use the fixes are "calibrating": the navigation estimate and
+    its covariance are those of INS + GNSS alone (to rounding), and the registration state learns the offset;
+    in the outage the fixes navigate, corrected by it. With vision_with_gnss = "navigate" they move the
+    navigation estimate while GNSS is in use."""
+    outage = (40.0, 100.0)
+    terms = (
+        ErrorTerm("map.registration.north", 3600.0, np.array([5.0, 0.0])),
+        ErrorTerm("map.registration.east", 3600.0, np.array([0.0, 5.0])),
+    )
+    fixes = [replace(shifted(m, 6.0, 0.0), errors=terms) for m in vision(truth, 4, 0.0, 2.0) if m.t_capture_s < 100.0]
+    sensors = gnss(truth, 3, outage=outage)
+
+    def flown(measurements: Sequence[Measurement], config: FilterConfig) -> tuple[NavSolution, float]:
+        flt = StreamingFilter(ins(truth, "industrial", 3), truth.at(0.0), config)
+        for m in measurements:
+            flt.add(m)
+        flt.advance_to(outage[0] - 0.1)
+        i = flt._book.errors.index.get("map.registration.north")
+        north = math.nan if i is None else float(flt._x[X_SIZE + i]) * 5.0
+        flt.advance_to(flt.end_s)
+        return flt.solution(), north
+
+    alone, _ = flown(sensors, FilterConfig())
+    calibrated, north = flown([*sensors, *fixes], FilterConfig())
+    navigated, _ = flown([*sensors, *fixes], FilterConfig(vision_with_gnss="navigate"))
+    before = alone.t_s < outage[0] - 0.2
+    # equal to rounding (the matrix products run over more states): 1e-12 rad is 6 micrometres
+    np.testing.assert_allclose(calibrated.lat_rad[before], alone.lat_rad[before], rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(calibrated.cov[before], alone.cov[before], rtol=1e-9, atol=1e-15)
+    assert 4.0 < north < 8.0  # the 6 m offset, learnt against GNSS
+    reasons = {(u.t_capture_s < outage[0], u.reason) for u in calibrated.updates if u.kind == "vision"}
+    assert (True, "calibrating") in reasons and (False, "accepted") in reasons and (True, "accepted") not in reasons
+    moved = np.abs(navigated.lat_rad[before] - alone.lat_rad[before]).max() * R_EARTH
+    assert moved > 0.03  # 0.08 m: most of the offset goes to the registration state there too
+    in_outage = (alone.t_s > outage[0] + 20.0) & (alone.t_s < outage[1])
+    assert np.median(horizontal_error(calibrated, truth)[in_outage]) < 3.0  # the fixes' 6 m offset taken out

@@ -61,7 +61,17 @@ registration offset) more likely than a filter gone astray: then the chain re-ac
 its first and last innovations disagree at the same bound, the steady drift a spoofer's drag-off
 makes. Measured over 6 seeds of the Brandenburg scenario (session 6): without that condition the
 SVR pipeline re-acquired 14 times with GNSS present, and one seed ended its outage 473 m off
-against 35 m for INS + GNSS. A caller may also give a *vision guard* (``vision_guard``), asked before
+against 35 m for INS + GNSS. While GNSS is in use a fix that passes its gate is "calibrating"
+(``vision_with_gnss = "calibrate"``, the default): it updates only its own error states (the map's
+registration, the matcher's correlated error), the navigation states being *considered* (a Schmidt update:
+their rows of the gain are zero, so their estimate and covariance stay as GNSS made them, while their
+correlation with the error states is kept). GNSS positions the aircraft and vision learns its own bias
+against it, for the outage. Measured (session 10): letting such fixes update the navigation states too
+("navigate") made the filter over-confident in tilt at 2500 m (cross-date-brandenburg seed 5, Canny: roll
+sigma 0.11 deg on average before the outage against 0.22 deg for INS + GNSS; a fix's attitude Jacobian is
+large there and a constant registration offset looks like tilt), the tilt error leaked into the velocity,
+and the spoofing monitor flagged GNSS before the outage in 4 of 8 seeds. A caller may also give a *vision
+guard* (``vision_guard``), asked before
 each re-acquisition whether the estimate may move that way: the harness refuses one that would take
 the estimate outside the vision-free solution's bound
 (:meth:`harness.vision.integrity.SolutionSeparation.allows_update`).
@@ -85,11 +95,14 @@ While flagged the INS coasts and the innovations share its error, so the test be
 ``ybar^T (H P H^T + R / n)^-1 ybar`` over full windows of both GNSS kinds collected since the
 detection; GNSS is readmitted when both are back under their 99 % gates. The monitor sits out
 (emptying its windows) while the prediction is less certain than the measurement (trace ratio
-``spoof_settle_ratio``), e.g. while re-converging after an outage, when innovations are not
-white, and starts afresh (emptying its windows) when a GNSS position resets the state, whose jump
-makes the following innovations non-white too (measured on cross-date-ucayali seed 2: a reset when
-GNSS returned after an outage was followed by a false drag-off alarm, and GNSS stayed excluded for the
-remaining 34 s while the estimate sat 240 m off). Velocity is the default: the drag shows in the
+``spoof_settle_ratio``), and for ``spoof_settle_s`` after GNSS positions resume: the first accepted
+after more than ``gnss_in_use_s`` without one (the flight's start, the end of an outage) or a reset.
+While the filter re-converges its innovations are not white, whatever its covariance says: measured on
+the five cross-date sweeps of session 9, 13 of 19 false alarms began within 3 s of the end of the outage
+(cross-date-formello seed 1 flagged 0.6 s after GNSS returned, INS + GNSS included, and GNSS stayed
+excluded for the rest of the flight); on cross-date-ucayali seed 2 a reset when GNSS returned was followed
+by a false alarm that excluded GNSS for the remaining 34 s while the estimate sat 240 m off. A spoofer
+that takes over exactly as GNSS returns gains those seconds. Velocity is the default: the drag shows in the
 velocity first, and a position window depends on how well the correlated GNSS errors are modelled.
 """
 
@@ -160,7 +173,7 @@ at state time ``t_s`` (s), the filter's horizontal covariance before it being ``
 east, m^2): see :class:`StreamingFilter`'s ``vision_guard``."""
 _KINDS = KINDS
 _GNSS_KINDS = ("gnss", "gnss_vel")
-_APPLIED = ("accepted", "reset", "reacquired")  # update reasons that change the state
+_APPLIED = ("accepted", "calibrating", "reset", "reacquired")  # update reasons that change the state
 _DIM = DIM
 _OBSERVED = {"gnss": [0, 1, 2], "gnss_vel": [3, 4, 5], "baro": [2], "vision": [0, 1]}
 _H = {kind: np.eye(15)[idx] * (-1.0 if kind == "baro" else 1.0) for kind, idx in _OBSERVED.items()}  # at dt = 0
@@ -205,12 +218,15 @@ class FilterConfig:
       fixes whose consecutive innovations agree at this chi-square probability (2 dof: 9.210);
       ``gnss_in_use_s`` (1 s): for this long after an accepted GNSS position the chain must also
       have drifted, first against last innovation (module doc);
+    * ``vision_with_gnss`` ("calibrate"): while GNSS is in use, a vision fix that passes its gate updates
+      only its own error states ("calibrating"); "navigate" lets it update the navigation states too;
     * ``error_state_drop_tau`` (5): an error state no measurement has named for this many of its
       correlation times is dropped (it has decorrelated to within exp(-5) = 0.7 %);
     * ``latency_mode`` ("replay") and ``replay_window_s`` (15 s; older fixes are logged "stale");
     * ``spoof_*``: the spoofing monitor: the GNSS kinds it watches (velocity; () turns it off,
       "gnss" adds the horizontal position, see the module doc), window (50 GNSS epochs: 10 s at
-      5 Hz), false-alarm probability per test (1e-4), settle ratio (1).
+      5 Hz), false-alarm probability per test (1e-4), settle ratio (1), settle time after GNSS positions
+      resume (20 s).
     """
 
     imu_grade: str | ImuGrade = "industrial"
@@ -228,6 +244,7 @@ class FilterConfig:
     vision_reacquire_count: int = 3
     vision_consistency_probability: float = 0.99
     gnss_in_use_s: float = 1.0
+    vision_with_gnss: Literal["calibrate", "navigate"] = "calibrate"
     error_state_drop_tau: float = 5.0
     latency_mode: Literal["replay", "naive"] = "replay"
     replay_window_s: float = 15.0
@@ -235,11 +252,14 @@ class FilterConfig:
     spoof_window: int = 50
     spoof_false_alarm: float = 1e-4
     spoof_settle_ratio: float = 1.0
+    spoof_settle_s: float = 20.0
 
     def __post_init__(self) -> None:
         unknown = set(self.spoof_kinds) - set(_GNSS_KINDS)
         if unknown:
             raise ValueError(f"spoof_kinds may hold {', '.join(_GNSS_KINDS)}; got {', '.join(sorted(unknown))}")
+        if self.vision_with_gnss not in ("calibrate", "navigate"):
+            raise ValueError(f"vision_with_gnss must be 'calibrate' or 'navigate', got {self.vision_with_gnss!r}")
         if self.latency_mode not in ("replay", "naive"):
             raise ValueError(f"latency_mode must be 'replay' or 'naive', got {self.latency_mode!r}")
         if self.vision_reacquire_count < 1 or self.gate_reset_count < 1:
@@ -331,6 +351,7 @@ class _Book(NamedTuple):
         tuple[FloatArray, FloatArray], ...
     ]  # (innovation, its covariance) of consecutive rejected fixes
     gnss_accepted_s: float  # state time of the last accepted GNSS position
+    gnss_returned_s: float  # state time GNSS positions resumed (after a gap or a reset): the monitor settles
 
 
 _EMPTY_WINDOWS: tuple[tuple[tuple[int, FloatArray], ...], ...] = ((), ())
@@ -422,6 +443,7 @@ class StreamingFilter:
             nan,
             ErrorStates(self._period),
             (),
+            -math.inf,
             -math.inf,
         )
         length = max(1, math.ceil(config.replay_window_s / self._period)) + 1
@@ -672,14 +694,16 @@ class StreamingFilter:
         if gnss and (book.flagged or kind in self.config.spoof_kinds):
             book = self._monitor(book, _GNSS_KINDS.index(kind), y, hph, m.cov)
         count, chain = book.rejections[k], book.vision_chain
+        gnss_in_use = not book.flagged and t_apply - book.gnss_accepted_s <= self.config.gnss_in_use_s
         if gnss and book.flagged:
             reason = "spoofing"
         elif nis <= gate:
             reason, count, chain = "accepted", 0, ()
+            if kind == "vision" and gnss_in_use and self.config.vision_with_gnss == "calibrate":
+                reason = "calibrating"
         elif kind == "vision":
             chain = self._extend_chain(chain, y, s)
             reason = "gated"
-            gnss_in_use = not book.flagged and t_apply - book.gnss_accepted_s <= self.config.gnss_in_use_s
             if len(chain) >= self.config.vision_reacquire_count and (not gnss_in_use or self._drifted(chain)):
                 reason = "reacquired"
         elif count + 1 >= self.config.gate_reset_count:
@@ -694,6 +718,8 @@ class StreamingFilter:
             ph = p @ h.T
             s_inv = _inv(h @ ph + m.cov)
         gain = ph @ s_inv if reason in _APPLIED else None
+        if reason == "calibrating" and gain is not None:
+            gain[:_N] = 0.0  # the navigation states are considered, not updated (module doc)
         if reason == "reacquired" and gain is not None and self._vision_guard is not None:
             after = offset_geodetic(float(self._x[0]), float(self._x[1]), float(self._x[2]), (gain @ y)[0:3])
             before = (float(self._x[0]), float(self._x[1]))
@@ -705,11 +731,10 @@ class StreamingFilter:
             book = book._replace(rejections=_set(book.rejections, k, count))
         if kind == "vision" and chain is not book.vision_chain:
             book = book._replace(vision_chain=chain)
+        if kind == "gnss" and (reason == "reset" or (reason == "accepted" and not gnss_in_use)):
+            book = book._replace(gnss_returned_s=t_apply)  # the monitor settles from here (module doc)
         if kind == "gnss" and reason == "accepted":
             book = book._replace(gnss_accepted_s=t_apply)
-        if kind == "gnss" and reason == "reset" and not book.flagged:
-            # the state jumps: the innovations that follow are not white, so the monitor starts afresh
-            book = book._replace(windows=_EMPTY_WINDOWS, sums=_ZERO_SUMS, stats=(0.0, 0.0))
         applied = reason in _APPLIED
         self._book = book
         if applied and gain is not None:
@@ -744,7 +769,10 @@ class StreamingFilter:
         now = float(self._inc.t_s[self._epoch])
         if book.flagged and now < book.flagged_s:
             return book  # re-run after a rollback: the coasting windows start at the detection
-        if not book.flagged and hph.diagonal().sum() > self.config.spoof_settle_ratio * r.diagonal().sum():
+        settling = now - book.gnss_returned_s < self.config.spoof_settle_s
+        if not book.flagged and (
+            settling or hph.diagonal().sum() > self.config.spoof_settle_ratio * r.diagonal().sum()
+        ):
             if not book.windows[i]:
                 return book
             return book._replace(

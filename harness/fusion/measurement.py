@@ -90,7 +90,8 @@ class Measurement:
 class UpdateRecord:
     """What became of one measurement: applied at state time ``t_apply_s`` (its capture epoch with
     replay, its arrival otherwise), its NIS and degrees of freedom, and the decision: ``reason`` is
-    "accepted", "gated" (rejected by the chi-square gate), "reset" (applied after repeated
+    "accepted", "calibrating" (a vision fix that passed its gate while GNSS was in use, applied to its own
+    error states only), "gated" (rejected by the chi-square gate), "reset" (applied after repeated
     rejections, the observed variances inflated), "reacquired" (a vision fix that completed a chain
     of mutually consistent rejected fixes, applied likewise), "estimate separated" (a vision re-acquisition
     refused by the filter's vision guard), "spoofing" (excluded by the monitor)
