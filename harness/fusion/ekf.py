@@ -87,7 +87,10 @@ Spoofing monitor (``spoof_kinds``: GNSS velocity by default; GNSS horizontal pos
 one window of the last ``spoof_window`` GNSS epochs per kind. While GNSS is in use, the
 innovations y (clipped to the gate radius, so one outlier cannot trip it) are summed:
 ``|sum y|^2_S / n`` is chi-square (3 dof for velocity, 2 for horizontal position) when the
-innovations are white, as a consistent filter's are. A slow drag-off biases them the same way for
+innovations are white, as a consistent filter's are; it is tested once the window is full. (On a few
+epochs it is fragile: two successive velocity innovations near their gate in the same direction cross
+the 1e-4 quantile. Measured on cross-date-brandenburg seed 5: a window restarted at 20 s flagged GNSS at
+once in every run, INS + GNSS included.) A slow drag-off biases them the same way for
 many epochs and crosses the ``1 - spoof_false_alarm`` quantile while each epoch still passes its
 own gate. GNSS (position and velocity) is then flagged and excluded, and the filter is rolled back
 to where the suspicious window began (it had absorbed part of the drag) and re-run without GNSS.
@@ -790,10 +793,10 @@ class StreamingFilter:
             window = window[1:]
         window = (*window, (self._epoch, y))
         n = len(window)
-        if not book.flagged:
+        if n < self.config.spoof_window:
+            stat = math.inf if book.flagged else 0.0  # only a full window is tested (module doc)
+        elif not book.flagged:
             stat = float(total @ s_inv @ total) / n
-        elif n < self.config.spoof_window:
-            stat = math.inf
         else:
             mean = total / n
             stat = float(mean @ np.linalg.solve(hph + r / n, mean))
