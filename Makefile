@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint typecheck pytest bench mutation ghdl yosys test-tools synth clean
+.PHONY: demo test test-slow lint typecheck pytest bench mutation ghdl yosys test-tools synth clean
 
 # Re-install only when the package definition or the pins changed. constraints.txt pins every
 # dependency to the versions the reference results (results/*.md) were made with.
@@ -60,10 +60,17 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy harness
 
+# The fast default leaves out the cases marked slow (`make test-slow` runs them; .ci/run runs both).
+# worksteal: a worker that runs out of tests takes some of the other's (the long tests come in a clump).
+PYTEST := $(BIN)/python -m pytest -q -n 2 --dist worksteal --durations=15
+
 pytest: $(STAMP) test-tools
-	$(BIN)/python -m pytest -q -n 2 --durations=15
+	$(PYTEST) -m "not slow"
 
 test: lint typecheck pytest
+
+test-slow: $(STAMP) test-tools
+	$(PYTEST) -m slow
 
 synth: $(STAMP) ghdl yosys
 	$(BIN)/harness synth

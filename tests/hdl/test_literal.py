@@ -98,7 +98,11 @@ def test_every_cocotb_test_of_literal_tb_is_run() -> None:
 
 
 @pytest.mark.parametrize("testcase", TESTCASES)
-@pytest.mark.parametrize("arch", ARCHS, ids=[a.id for a in ARCHS])
+@pytest.mark.parametrize(
+    "arch",
+    [pytest.param(a, marks=pytest.mark.slow) if a.id in ("N1", "N3") else a for a in ARCHS],
+    ids=[a.id for a in ARCHS],
+)  # N1 and N3 (120 s in all) run in `make test-slow`: the same datapath with fewer neurons
 def test_literal_testbench(arch: Architecture, testcase: str, rtl: Path, literal_reference: Path) -> None:
     """literal_tb's cocotb tests: all 512 windows in order; a second model loaded through the write port,
     128 windows shuffled with gaps; reset mid-computation: bit-exact acc + bias and edge, exact latency."""
