@@ -44,6 +44,8 @@ from harness.vision.avl import AvlFix, AvlPipeline
 from harness.vision.integrity import HPL_99_FACTOR, FixCorroborator, SolutionSeparation
 
 __all__ = [
+    "INS_GNSS",
+    "INS_ONLY",
     "Sensors",
     "NavRun",
     "simulate_sensors",
@@ -164,6 +166,10 @@ def _initial(scenario: Scenario, trajectory: Trajectory, imu: ImuData, config: F
     return perturbed_init(trajectory.at(float(imu.t_s[0])), config, generator(scenario.seed, "fusion.init"))
 
 
+INS_GNSS = "INS + GNSS"  # the reference run a vision pipeline is compared with
+INS_ONLY = "INS only"
+
+
 def run_reference(scenario: Scenario, trajectory: Trajectory, sensors: Sensors, *, use_gnss: bool) -> NavRun:
     """INS + barometer, with or without GNSS."""
     config = _filter_config(scenario)
@@ -174,7 +180,7 @@ def run_reference(scenario: Scenario, trajectory: Trajectory, sensors: Sensors, 
         for m in sensors.gnss_measurements():
             flt.add(m)
     flt.advance_to(flt.end_s)
-    return NavRun("INS + GNSS" if use_gnss else "INS only", flt.solution(), [], 0.0, "-", 0.0)
+    return NavRun(INS_GNSS if use_gnss else INS_ONLY, flt.solution(), [], 0.0, "-", 0.0)
 
 
 REGISTRATION_TAU_S = 3600.0  # correlation time of the map's registration error: constant over a flight

@@ -14,6 +14,7 @@ from harness.eval.report import RunErrors
 from harness.flight.trajectory import Trajectory
 from harness.fusion.ekf import navigation_error
 from harness.geo.frames import EnuFrame
+from harness.navigation import INS_GNSS
 from harness.sensors.gnss.receiver import GnssEpoch
 from harness.vision.integrity import CHI2_2_95
 
@@ -28,7 +29,7 @@ def navigation_frame(errors: Sequence[RunErrors]) -> pd.DataFrame:
     reference = errors[0]
     present = [p for p in PHASES if np.any(reference.phase == p)]
     spans = denied_spans(reference.t_s, reference.phase)
-    with_gnss = next((e for e in errors if e.run.name == "INS + GNSS"), None)
+    with_gnss = next((e for e in errors if e.run.name == INS_GNSS), None)
     rows = []
     for e in errors:
         whole = ErrorStats.of(e.error_m)

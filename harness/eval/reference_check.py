@@ -19,6 +19,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
+from harness.navigation import INS_GNSS, INS_ONLY
+
 __all__ = ["Difference", "compare_pages", "TOLERANCES"]
 
 TOLERANCES: dict[str, tuple[float, float]] = {  # kind -> (absolute, relative)
@@ -28,7 +30,7 @@ TOLERANCES: dict[str, tuple[float, float]] = {  # kind -> (absolute, relative)
     "percent": (2.0, 0.0),
 }
 _COUNT_FRACTION = 0.02
-_REFERENCE_ROWS = ("INS only", "INS + GNSS")
+_REFERENCE_ROWS = (INS_ONLY, INS_GNSS)
 _COUNT_COLUMNS = ("fixes tried", "matcher accepted", "used", "used >3 px off", "frames", "of them >3 px off")
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?%?")
 _VERSIONS_PREFIX = "Made with "

@@ -23,7 +23,7 @@ from harness.flight.trajectory import Trajectory
 from harness.fusion.strapdown import ned_offset
 from harness.geo.frames import EnuFrame
 from harness.mission import MissionResult
-from harness.navigation import NavRun, horizontal_errors_m
+from harness.navigation import INS_GNSS, NavRun, horizontal_errors_m
 from harness.scenario import Scenario
 from harness.sensors.camera import rotation_body_to_ned
 from harness.vision.integrity import (
@@ -209,7 +209,7 @@ def outage_verdicts(errors: list[RunErrors]) -> list[str]:
     """One sentence per vision run that ends a GNSS-denied span further off than INS + GNSS without vision,
     saying whether its estimate lies inside INS + GNSS's own 99 % horizontal bound there (then the
     vision-free filter itself could not tell the two apart) or beyond it."""
-    reference = next((e for e in errors if e.run.name == "INS + GNSS"), None)
+    reference = next((e for e in errors if e.run.name == INS_GNSS), None)
     if reference is None:
         return []
     spans = denied_spans(reference.t_s, reference.phase)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from harness.navigation import INS_GNSS, INS_ONLY
 from harness.sweep.runner import RunOutcome
 from harness.sweep.spec import SweepSpec
 
@@ -40,8 +41,8 @@ BOOTSTRAP_SEED = 20240
 CONFIDENCE = 0.95
 MIN_VERDICT_SEEDS = 6  # with fewer, n seeds all of one sign give a sign-test p = 2^(1-n) above 0.05,
 # while the percentile bootstrap (too narrow at small n) would already exclude zero
-UNPAIRED = ("INS only",)  # runs left out of the paired comparisons (no contest)
-REFERENCE = "INS + GNSS"  # the run a vision pipeline must not end an outage worse than
+UNPAIRED = (INS_ONLY,)  # runs left out of the paired comparisons (no contest)
+REFERENCE = INS_GNSS  # the run a vision pipeline must not end an outage worse than
 _RUN_FIGURES = (
     "fix_latency_s",
     "p50_m",
