@@ -61,8 +61,10 @@ registration offset) more likely than a filter gone astray: then the chain re-ac
 its first and last innovations disagree at the same bound, the steady drift a spoofer's drag-off
 makes. Measured over 6 seeds of the Brandenburg scenario (session 6): without that condition the
 SVR pipeline re-acquired 14 times with GNSS present, and one seed ended its outage 473 m off
-against 35 m for INS + GNSS. While GNSS is in use a fix that passes its gate is "calibrating"
-(``vision_with_gnss = "calibrate"``, the default): it updates only its own error states (the map's
+against 35 m for INS + GNSS. While GNSS is in use and no less accurate than the fix (the mean
+horizontal variance of the last accepted GNSS position, white part and error terms, at most the fix's),
+a fix that passes its gate is "calibrating" (``vision_with_gnss = "calibrate"``, the default): it
+updates only its own error states (the map's
 registration, the matcher's correlated error), the navigation states being *considered* (a Schmidt update:
 their rows of the gain are zero, so their estimate and covariance stay as GNSS made them, while their
 correlation with the error states is kept). GNSS positions the aircraft and vision learns its own bias
@@ -221,8 +223,9 @@ class FilterConfig:
       fixes whose consecutive innovations agree at this chi-square probability (2 dof: 9.210);
       ``gnss_in_use_s`` (1 s): for this long after an accepted GNSS position the chain must also
       have drifted, first against last innovation (module doc);
-    * ``vision_with_gnss`` ("calibrate"): while GNSS is in use, a vision fix that passes its gate updates
-      only its own error states ("calibrating"); "navigate" lets it update the navigation states too;
+    * ``vision_with_gnss`` ("calibrate"): while GNSS is in use and no less accurate than the fix, a vision
+      fix that passes its gate updates only its own error states ("calibrating"); "navigate" lets it
+      update the navigation states too;
     * ``error_state_drop_tau`` (5): an error state no measurement has named for this many of its
       correlation times is dropped (it has decorrelated to within exp(-5) = 0.7 %);
     * ``latency_mode`` ("replay") and ``replay_window_s`` (15 s; older fixes are logged "stale");
@@ -355,6 +358,7 @@ class _Book(NamedTuple):
     ]  # (innovation, its covariance) of consecutive rejected fixes
     gnss_accepted_s: float  # state time of the last accepted GNSS position
     gnss_returned_s: float  # state time GNSS positions resumed (after a gap or a reset): the monitor settles
+    gnss_variance_m2: float  # mean horizontal error variance of the last accepted GNSS position (white + terms)
 
 
 _EMPTY_WINDOWS: tuple[tuple[tuple[int, FloatArray], ...], ...] = ((), ())
@@ -448,6 +452,7 @@ class StreamingFilter:
             (),
             -math.inf,
             -math.inf,
+            math.inf,
         )
         length = max(1, math.ceil(config.replay_window_s / self._period)) + 1
         self._history: History[_Book, _Queued] = History(length)
@@ -702,7 +707,12 @@ class StreamingFilter:
             reason = "spoofing"
         elif nis <= gate:
             reason, count, chain = "accepted", 0, ()
-            if kind == "vision" and gnss_in_use and self.config.vision_with_gnss == "calibrate":
+            if (
+                kind == "vision"
+                and gnss_in_use
+                and self.config.vision_with_gnss == "calibrate"
+                and _horizontal_variance(m) >= book.gnss_variance_m2
+            ):
                 reason = "calibrating"
         elif kind == "vision":
             chain = self._extend_chain(chain, y, s)
@@ -737,7 +747,7 @@ class StreamingFilter:
         if kind == "gnss" and (reason == "reset" or (reason == "accepted" and not gnss_in_use)):
             book = book._replace(gnss_returned_s=t_apply)  # the monitor settles from here (module doc)
         if kind == "gnss" and reason == "accepted":
-            book = book._replace(gnss_accepted_s=t_apply)
+            book = book._replace(gnss_accepted_s=t_apply, gnss_variance_m2=_horizontal_variance(m))
         applied = reason in _APPLIED
         self._book = book
         if applied and gain is not None:
@@ -850,6 +860,15 @@ class StreamingFilter:
 
 
 _NADIR_RAY = ((0.0, 0.0, 1.0),)
+
+
+def _horizontal_variance(m: Measurement) -> float:
+    """Mean north/east error variance (m^2) of a ``gnss`` or ``vision`` measurement: its white part plus
+    its error terms (each a unit-variance state times its gain)."""
+    total = float(m.cov[0, 0] + m.cov[1, 1])
+    for e in m.errors:
+        total += float(e.gain[0] ** 2 + e.gain[1] ** 2)
+    return 0.5 * total
 
 
 def _vision_lever(rays_ned: FloatArray, height_m: float) -> FloatArray:
