@@ -543,7 +543,7 @@ def test_with_gnss_in_use_a_vision_fix_calibrates_its_own_errors_and_leaves_the_
     until an outage at 40 s. While GNSS is in use the fixes are "calibrating": the navigation estimate and
     its covariance are those of INS + GNSS alone (to rounding), and the registration state learns the offset;
     in the outage the fixes navigate, corrected by it. With vision_with_gnss = "navigate" they move the
-    navigation estimate while GNSS is in use."""
+    navigation estimate while GNSS is in use, and so do fixes finer than GNSS (0.3 m) by default."""
     outage = (40.0, 100.0)
     terms = (
         ErrorTerm("map.registration.north", 3600.0, np.array([5.0, 0.0])),
@@ -576,3 +576,7 @@ def test_with_gnss_in_use_a_vision_fix_calibrates_its_own_errors_and_leaves_the_
     assert moved > 0.03  # 0.08 m: most of the offset goes to the registration state there too
     in_outage = (alone.t_s > outage[0] + 20.0) & (alone.t_s < outage[1])
     assert np.median(horizontal_error(calibrated, truth)[in_outage]) < 3.0  # the fixes' 6 m offset taken out
+    fine = [m for m in vision(truth, 5, 0.0, 0.3) if m.t_capture_s < outage[0]]  # finer than the 1.5 m GNSS
+    finer, _ = flown([*sensors, *fine], FilterConfig())
+    fine_reasons = {u.reason for u in finer.updates if u.kind == "vision"}
+    assert "accepted" in fine_reasons and "calibrating" not in fine_reasons  # they navigate
