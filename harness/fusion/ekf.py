@@ -61,19 +61,20 @@ registration offset) more likely than a filter gone astray: then the chain re-ac
 its first and last innovations disagree at the same bound, the steady drift a spoofer's drag-off
 makes. Measured over 6 seeds of the Brandenburg scenario (session 6): without that condition the
 SVR pipeline re-acquired 14 times with GNSS present, and one seed ended its outage 473 m off
-against 35 m for INS + GNSS. While GNSS is in use and no less accurate than the fix (the mean
-horizontal variance of the last accepted GNSS position, white part and error terms, at most the fix's),
-a fix that passes its gate is "calibrating" (``vision_with_gnss = "calibrate"``, the default): it
-updates only its own error states (the map's registration, the matcher's correlated error), the
-navigation states being *considered* (a Schmidt update: their rows of the gain are zero, so their
-estimate and covariance stay as GNSS made them, while their correlation with the error states is kept). GNSS positions the aircraft and vision learns its own bias
-against it, for the outage. Measured (session 10): letting such fixes update the navigation states too
-("navigate") made the filter over-confident in tilt at 2500 m (cross-date-brandenburg seed 5, Canny: roll
-sigma 0.11 deg on average before the outage against 0.22 deg for INS + GNSS; a fix's attitude Jacobian is
-large there and a constant registration offset looks like tilt), the tilt error leaked into the velocity,
-and the spoofing monitor flagged GNSS before the outage in 4 of 8 seeds. A caller may also give a *vision
-guard* (``vision_guard``), asked before each re-acquisition whether the estimate may move that way: the
-harness refuses one that would take the estimate outside the vision-free solution's bound
+against 35 m for INS + GNSS. While GNSS is in use and no less accurate than the fix (the mean horizontal
+variance of the last accepted GNSS position, white part and error terms, at most the fix's), a fix that
+passes its gate is "calibrating" (``vision_with_gnss = "calibrate"``, the default): it updates only its
+own error states (the map's registration, the matcher's correlated error), the navigation states being
+*considered* (a Schmidt update: their rows of the gain are zero, so their estimate and covariance stay
+as GNSS made them, while their correlation with the error states is kept). GNSS positions the aircraft
+and vision learns its own bias against it, for the outage. Measured (session 10): letting such fixes
+update the navigation states too ("navigate") made the filter over-confident in tilt at 2500 m
+(cross-date-brandenburg seed 5, Canny: roll sigma 0.11 deg on average before the outage against 0.22 deg
+for INS + GNSS; a fix's attitude Jacobian is large there and a constant registration offset looks like
+tilt), the tilt error leaked into the velocity, and the spoofing monitor flagged GNSS before the outage
+in 4 of 8 seeds. A caller may also give a *vision guard* (``vision_guard``), asked before each
+re-acquisition whether the estimate may move that way: the harness refuses one that would take the
+estimate outside the vision-free solution's bound
 (:meth:`harness.vision.integrity.SolutionSeparation.allows_update`).
 
 Latency (``latency_mode``): ``"replay"`` (default) keeps the last ``replay_window_s`` of epochs
