@@ -15,10 +15,8 @@ needs_tools = pytest.mark.skipif(
 
 
 @needs_tools
-@pytest.mark.parametrize(
-    ("arch", "neurons"),
-    [pytest.param("N1", 1, marks=pytest.mark.slow), pytest.param("N3", 3, marks=pytest.mark.slow), ("N9", 9)],
-)  # N1 and N3 (45 s each) run in `make test-slow`: the same netlist with fewer neurons
+@pytest.mark.slow  # Yosys takes 45 to 60 s per architecture: `make test-slow` (the cocotb testbench of N9 stays)
+@pytest.mark.parametrize(("arch", "neurons"), [("N1", 1), ("N3", 3), ("N9", 9)])
 def test_literal_area(arch: str, neurons: int) -> None:
     """Per neuron a square and a width multiply, plus the alpha multiply: 17-bit magnitudes, one DSP48 each;
     smaller than the paper's static design of the same architecture (LUTs)."""

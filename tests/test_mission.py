@@ -179,12 +179,12 @@ def test_failed_run_leaves_no_folder(tmp_path: Path) -> None:
 
 def test_staged_folder_is_removed_when_writing_fails(first_run, tmp_path: Path, monkeypatch) -> None:
     _, _, result = first_run
-    import harness.io.run_folder as run_folder
+    import harness.eval.plots as plots  # write_run imports the plotting functions when it plots
 
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(run_folder, "plot_track", broken)
+    monkeypatch.setattr(plots, "plot_track", broken)
     with pytest.raises(OSError):
         write_run(result, tmp_path / "runs", repo=REPO)
     assert not any((tmp_path / "runs").iterdir())
