@@ -157,8 +157,15 @@ class NavRun:
     grid_gsd_m: float = float("nan")  # pixel size of the matching grid (vision runs)
 
 
-def _filter_config(scenario: Scenario) -> FilterConfig:
-    return FilterConfig(imu_grade=scenario.imu.grade)
+def filter_config(scenario: Scenario) -> FilterConfig:
+    """The filter settings of a scenario: its IMU grade and its ``[fusion]`` section."""
+    fusion = scenario.fusion
+    return FilterConfig(
+        imu_grade=scenario.imu.grade,
+        gate_probability=fusion.gate_probability,
+        vision_reacquire_count=fusion.vision_reacquire_count,
+        vision_with_gnss=fusion.vision_with_gnss,
+    )
 
 
 def _initial(scenario: Scenario, trajectory: Trajectory, imu: ImuData, config: FilterConfig) -> TrajectoryPoint:
@@ -172,7 +179,7 @@ INS_ONLY = "INS only"
 
 def run_reference(scenario: Scenario, trajectory: Trajectory, sensors: Sensors, *, use_gnss: bool) -> NavRun:
     """INS + barometer, with or without GNSS."""
-    config = _filter_config(scenario)
+    config = filter_config(scenario)
     flt = StreamingFilter(sensors.imu, _initial(scenario, trajectory, sensors.imu, config), config, _OUTPUT_RATE_HZ)
     for m in baro_measurements(sensors.baro):
         flt.add(m)
@@ -278,7 +285,7 @@ def run_vision(
     The pipeline runs on one core that takes ``latency_s`` per frame (``timing.busy_core``): a frame
     captured while it is busy is dropped ("core busy"), or waits its turn (its fix is that much older
     when it reaches the filter), or, with "unlimited", every frame is processed at once."""
-    config = _filter_config(scenario)
+    config = filter_config(scenario)
     gnss = sensors.gnss_measurements()
     registration = registration_sigma_m(scenario.map, pipeline.tile)
     gnss_s = np.array([m.t_capture_s for m in gnss if m.kind == "gnss"])

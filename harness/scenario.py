@@ -483,6 +483,25 @@ class TimingConfig(_Strict):
         return value
 
 
+class FusionConfig(_Strict):
+    """How the INS/GNSS/vision filter treats the visual fixes."""
+
+    vision_with_gnss: Literal["calibrate", "navigate"] = Field(
+        "calibrate",
+        description="while GNSS is in use and no less accurate than a fix: 'calibrate' lets the fix update only "
+        "its own error states (map registration, matcher); 'navigate' lets it move the position as well",
+    )
+    gate_probability: float = Field(
+        0.99, ge=0.9, le=0.99999, description="chi-square probability of every measurement's innovation gate"
+    )
+    vision_reacquire_count: int = Field(
+        3,
+        ge=1,
+        le=50,
+        description="consecutive mutually consistent rejected fixes that re-acquire a filter that has drifted",
+    )
+
+
 class OutputConfig(_Strict):
     """What a run records beyond its tables."""
 
@@ -507,6 +526,7 @@ class Scenario(_Strict):
     imu: ImuConfig = Field(default_factory=ImuConfig)
     baro: BaroConfig = Field(default_factory=BaroConfig)
     timing: TimingConfig = Field(default_factory=TimingConfig)
+    fusion: FusionConfig = Field(default_factory=FusionConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
 
     _source_path: Path | None = PrivateAttr(None)

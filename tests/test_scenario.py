@@ -9,6 +9,8 @@ from pathlib import Path
 import pytest
 
 from harness.errors import ScenarioError
+from harness.fusion.ekf import FilterConfig
+from harness.navigation import filter_config
 from harness.resources import SCENARIOS_DIR
 from harness.rng import generator
 from harness.scenario import list_scenarios, load_scenario
@@ -102,8 +104,26 @@ BAD_CASES = {
         GOOD + "[timing]\nclock_ns = { N7 = 20.0 }\n",
         ["timing.clock_ns", "unknown architecture 'N7'"],
     ),
+    "fusion mode": (
+        GOOD + '[fusion]\nvision_with_gnss = "trust"\n',
+        ["fusion.vision_with_gnss", "'calibrate' or 'navigate'"],
+    ),
     "imu grade": (GOOD + '[imu]\ngrade = "mems"\n', ["imu.grade", "'consumer', 'industrial' or 'tactical'"]),
 }
+
+
+def test_the_fusion_section_reaches_the_filter(tmp_path: Path) -> None:
+    """``[fusion]`` settings become the filter's; left out, they are the filter's own defaults."""
+    default = filter_config(load_scenario(_write(tmp_path, GOOD, "a.toml")))
+    assert (default.vision_with_gnss, default.gate_probability, default.vision_reacquire_count) == (
+        FilterConfig().vision_with_gnss,
+        FilterConfig().gate_probability,
+        FilterConfig().vision_reacquire_count,
+    )
+    text = GOOD + '[imu]\ngrade = "tactical"\n[fusion]\nvision_with_gnss = "navigate"\ngate_probability = 0.999\n'
+    config = filter_config(load_scenario(_write(tmp_path, text + "vision_reacquire_count = 5\n", "b.toml")))
+    assert config.imu_grade == "tactical"
+    assert (config.vision_with_gnss, config.gate_probability, config.vision_reacquire_count) == ("navigate", 0.999, 5)
 
 
 @pytest.mark.parametrize("case", list(BAD_CASES), ids=list(BAD_CASES))
