@@ -341,6 +341,31 @@ def test_spoofing_monitor_catches_a_slow_drag_that_passes_every_gate(truth: Traj
     assert horizontal_error(blind, truth)[-1] > 100.0  # dragged off with the spoofer
 
 
+def test_a_spoofer_taking_over_as_gnss_returns_is_caught_once_the_monitor_has_settled(truth: Trajectory) -> None:
+    """The price of the settle after an outage: a drag-off that starts the moment GNSS returns (the
+    same 0.05 m/s^2 up to 2 m/s as above) is not watched for ``spoof_settle_s``, so it is flagged
+    only after the settle (within 15 s of its end), and the true error when flagged is that longer
+    drag (about 20 to 35 m, against under 5 m mid-flight). The settle costs little: without it the
+    monitor is held off anyway while the prediction is less certain than GNSS, then needs a full
+    window, and the drag needs time to build (measured: flagged at 77.8 s without the settle, 79.8 s
+    with it). It is still caught, and GNSS excluded from then on. (As mid-flight, GNSS is
+    readmitted 10 to 25 s later, once the coasting INS can no longer tell the drag from its own drift,
+    and the estimate then follows the spoofer: the spoofing-drag scenario's INS + GNSS row.)"""
+    config = FilterConfig()
+    returned = 50.0
+    spoofed = gnss(truth, 7, outage=(30.0, returned), drag=(returned, 0.05, 2.0))
+    watched = run(truth, 7, spoofed)
+    settled = returned + config.spoof_settle_s
+    assert settled < watched.spoof_detected_s < settled + 15.0
+    error = horizontal_error(watched, truth)
+    i = np.searchsorted(watched.t_s, watched.spoof_detected_s)
+    assert 10.0 < error[i] < 50.0
+    after = [u for u in watched.updates if u.kind == "gnss" and u.t_capture_s > watched.spoof_detected_s]
+    assert after and all(u.reason == "spoofing" for u in after[:25])  # 5 s of 5 Hz positions excluded
+    unsettled = run(truth, 7, spoofed, FilterConfig(spoof_settle_s=0.0))
+    assert returned < unsettled.spoof_detected_s < watched.spoof_detected_s < unsettled.spoof_detected_s + 5.0
+
+
 def test_no_spoofing_flag_on_nominal_gnss(nominal: NavSolution) -> None:
     assert math.isnan(nominal.spoof_detected_s)
     assert not any(u.reason == "spoofing" for u in nominal.updates)
