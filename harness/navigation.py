@@ -209,7 +209,7 @@ def vision_measurement(
     fix: AvlFix,
     latency_s: float,
     rays_body: np.ndarray,
-    rpy_used_rad: np.ndarray,
+    pose_used: TrajectoryPoint,
     registration_sigma_m: float,
     matcher_tau_s: float,
 ) -> Measurement:
@@ -220,8 +220,10 @@ def vision_measurement(
     error terms of correlation ``matcher_tau_s`` (gains: the Cholesky factor of that share). The
     map's registration error (``registration_sigma_m`` per axis) is the same for every fix over the
     map: two more terms, which GNSS calibrates while it is available. The filter keeps every term as a
-    state, so consecutive fixes are not taken as independent. The measurement also carries the
-    camera's rays (body axes) and the attitude the fix was computed with, for the attitude Jacobian.
+    state, so consecutive fixes are not taken as independent. For its attitude and height Jacobian
+    the measurement also carries the fix's rays through its template's edge pixels (body axes; the
+    camera's grid of rays ``rays_body`` when the fix has none) and the attitude and height of
+    ``pose_used``, the estimate the fix was computed with.
     """
     north_east = fix.covariance_m2[::-1, ::-1]
     chol = np.asarray(np.linalg.cholesky((1.0 - MATCHER_WHITE_FRACTION) * north_east), dtype=np.float64)
@@ -240,7 +242,12 @@ def vision_measurement(
         "vision",
         np.array([fix.lat_rad, fix.lon_rad]),
         MATCHER_WHITE_FRACTION * north_east,
-        {"frame": fix.index, "rays_body": rays_body, "c_nb_used": rotation_body_to_ned(rpy_used_rad)},
+        {
+            "frame": fix.index,
+            "rays_body": rays_body if fix.edge_rays_body is None else fix.edge_rays_body,
+            "c_nb_used": rotation_body_to_ned(pose_used.rpy_rad),
+            "height_used_m": pose_used.alt_m,
+        },
         errors=tuple(errors),
     )
 
@@ -352,7 +359,7 @@ def run_vision(
                     min_peak_ratio=scenario.pipelines.capture_peak_ratio if capture else 1.0,
                 )
             if passed:
-                flt.add(vision_measurement(fix, age, rays, estimate.pose.rpy_rad, registration, tau))
+                flt.add(vision_measurement(fix, age, rays, estimate.pose, registration, tau))
                 pending[fix.index] = FixDecision(fix.index, "filter", False, "not applied", estimate.pose)
             else:
                 pending[fix.index] = FixDecision(fix.index, stage, False, why, estimate.pose)

@@ -14,8 +14,8 @@ from harness.geo.synthetic import SyntheticTileSpec, write_synthetic_pair
 from harness.geo.tile import MapTile
 from harness.rng import generator
 from harness.scenario import CameraConfig
-from harness.sensors.camera import CameraRenderer
-from harness.vision.avl import AvlConfig, AvlPipeline, MatchingGrid, decimate, orthorectify
+from harness.sensors.camera import CameraRenderer, rotation_body_to_ned
+from harness.vision.avl import MAX_EDGE_RAYS, AvlConfig, AvlPipeline, MatchingGrid, decimate, orthorectify
 from harness.vision.edges import make_detector
 from harness.vision.matching import MatchConfig
 from harness.vision.preprocess import local_otsu_levels, otsu_threshold, to_gray
@@ -191,3 +191,34 @@ def test_svr_float_hm_matches_the_frame_levels_to_the_map_under_its_footprint(wo
     fix = pipeline.process(dataclasses.replace(frame, image=dark), truth, 10.0)
     assert fix.accepted, fix.reason
     assert _error_px(world, fix, truth) < TOL_PX
+
+
+def test_a_fix_carries_the_rays_through_its_template_edges(world) -> None:
+    """Each of the fix's rays, cast from the pose it was given, meets the ground at the centre of an
+    edge pixel of its template (the ground the matcher aligned): what the filter's attitude and
+    height Jacobian average over. A banked view looks ~110 m to the left, so do its rays."""
+    tile, enu, renderer, grid = world
+    pipeline = _pipeline(world, "canny")
+    pose = _pose(enu, 100.0, -100.0, rpy_deg=(20.0, 3.0, 75.0))
+    fix = pipeline.process(renderer.render(0, pose), pose, 10.0, keep_arrays=True)
+    assert fix.accepted and fix.edge_rays_body is not None and fix.template_edges is not None
+    rays = fix.edge_rays_body
+    np.testing.assert_allclose(np.linalg.norm(rays, axis=1), 1.0, atol=1e-12)
+    ned = rays @ rotation_body_to_ned(pose.rpy_rad).T
+    camera = enu.from_geodetic(np.array(pose.lat_rad), np.array(pose.lon_rad), np.array(pose.alt_m))
+    reach = -camera[2] / -ned[:, 2]  # ENU up of the camera over the ray's down component
+    ground_en = camera[:2] + reach[:, None] * ned[:, [1, 0]]
+    lat, lon, _ = enu.to_geodetic(np.column_stack([ground_en, np.zeros(len(ground_en))]))
+    col, row = tile.latlon_to_pixel(lat, lon)
+    k = grid.decimation
+    grid_col, grid_row = (col + 0.5) / k - 0.5, (row + 0.5) / k - 0.5
+    np.testing.assert_allclose(grid_col, np.round(grid_col), atol=0.02)  # pixel centres ...
+    np.testing.assert_allclose(grid_row, np.round(grid_row), atol=0.02)
+    rectified = orthorectify(renderer.render(0, pose).image, renderer.model, pose, tile, enu, k)
+    assert rectified is not None
+    col0, row0 = rectified[2]
+    edges = fix.template_edges[np.round(grid_row).astype(int) - row0, np.round(grid_col).astype(int) - col0]
+    assert np.all(edges != 0)  # ... of edge pixels
+    assert len(rays) == min(MAX_EDGE_RAYS, int(np.count_nonzero(fix.template_edges & rectified[1])))
+    offset = ground_en.mean(axis=0) - enu.ground_en_m(pose.lat_rad, pose.lon_rad)
+    assert 60.0 < float(np.hypot(*offset)) < 160.0

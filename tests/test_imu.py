@@ -12,8 +12,8 @@ import pytest
 from harness.flight.trajectory import Trajectory
 from harness.rng import generator
 from harness.sensors.baro import simulate_baro
+from harness.sensors.gauss_markov import first_order_recursion
 from harness.sensors.imu import GRADES, ImuGrade, get_grade, recorded_imu, simulate_imu
-from harness.sensors.recursion import first_order_recursion
 
 DEG = math.pi / 180.0
 G0 = 9.80665
@@ -292,11 +292,8 @@ def test_sampling_clock_defaults_and_slow_rates() -> None:
 @pytest.mark.parametrize("phi", [0.0, 0.5, math.exp(-0.005 / 300.0), 1.0 - 1e-9])
 def test_first_order_recursion_equals_lfilter_bit_for_bit(phi: float) -> None:
     """The numba recursion stands in for scipy.signal.lfilter (which it must equal exactly, or every
-    reference table moves): from zero, and from a given previous output as lfilter's ``zi``."""
+    reference table moves)."""
     from scipy.signal import lfilter
 
     x = np.random.default_rng(7).standard_normal((5000, 3))
     assert np.array_equal(first_order_recursion(x, phi), lfilter([1.0], [1.0, -phi], x, axis=0))
-    previous = np.array([0.3, -1.2, 2.5])
-    expected, _ = lfilter([1.0], [1.0, -phi], x, axis=0, zi=(phi * previous)[None, :])
-    assert np.array_equal(first_order_recursion(x, phi, previous), expected)

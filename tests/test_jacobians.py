@@ -148,7 +148,12 @@ def vision_innovation(
         latency_s=0.0,
         stage_s={},
     )
-    m = vision_measurement(avl_fix, 0.0, camera.rays_body(), rpy_used, 0.0, 1.0)
+    x = flt._x
+    height_used = float(x[2] - x[5] * dt_s)  # the estimate's height at capture, as the AVL was given
+    pose_used = TrajectoryPoint(
+        avl_fix.t_capture_s, x[0], x[1], height_used, x[3:6], rpy_used, np.zeros(3), np.zeros(3)
+    )
+    m = vision_measurement(avl_fix, 0.0, camera.rays_body(), pose_used, 0.0, 1.0)
     m = replace(m, errors=())  # the correlated terms are separate states; H's navigation part is tested
     y, h = flt._innovation(_Queued(0, m, flt._epoch, dt_s))
     return y, h[:, :15]
@@ -211,9 +216,12 @@ def test_vision_jacobian_matches_the_simulated_view(camera_name: str, pose_name:
     np.testing.assert_allclose(h[:, 3:5], dt * np.eye(2), rtol=0, atol=1e-12)
     np.testing.assert_allclose(numeric[:, 9:15], 0.0, atol=1e-9)  # biases do not move the fix
     np.testing.assert_array_equal(h[:, 9:15], 0.0)
-    # Column 2 (down) is not in the model (H is 0 there): a height error scales the footprint about
-    # the nadir point, which moves a banked or tilted view's mean ground point by -dD mean(r_NE / r_D).
-    # See the report; not asserted.
+    # A height error scales the footprint about the nadir point: a banked or tilted view's mean ground
+    # point moves by -dD mean(r_NE / r_D) (column 2), and by -v_D dt of it through the capture (column 5).
+    if pose_name == "banked" or camera_name == "tilted_mount":
+        assert np.abs(h[:, 2]).max() > 0.05  # a real test: the view's mean ray is off the vertical
+    np.testing.assert_allclose(h[:, 2], numeric[:, 2], rtol=0, atol=tol_lin, err_msg="down column")
+    np.testing.assert_allclose(h[:, 5], numeric[:, 5], rtol=0, atol=1e-6 / VISION_STEPS[5] * 10)
 
 
 @pytest.mark.parametrize("camera_name", list(CAMERAS))
@@ -256,7 +264,7 @@ def _measurement(flt: StreamingFilter, kind: str, camera: CameraModel) -> Measur
         return Measurement(t, t, "gnss_vel", x[3:6] + (0.2, -0.1, 0.05), np.eye(3))
     if kind == "baro":
         return Measurement(t, t, "baro", np.array([h]), np.eye(1))
-    extra = {"rays_body": camera.rays_body(), "c_nb_used": x[X_DCM].reshape(3, 3).copy()}
+    extra = {"rays_body": camera.rays_body(), "c_nb_used": x[X_DCM].reshape(3, 3).copy(), "height_used_m": x[2]}
     return Measurement(t, t, "vision", np.array([lat, lon]), np.eye(2), extra)
 
 

@@ -121,7 +121,11 @@ def _matcher_errors(run: NavRun, result: MissionResult) -> tuple[np.ndarray, np.
             pose.lat_rad, pose.lon_rad
         )
         offset_ne = attitude_offset_ne_m(
-            rays, rotation_body_to_ned(pose.rpy_rad), pose.alt_m, rotation_body_to_ned(used.rpy_rad), used.alt_m
+            rays if fix.edge_rays_body is None else fix.edge_rays_body,
+            rotation_body_to_ned(pose.rpy_rad),
+            pose.alt_m,
+            rotation_body_to_ned(used.rpy_rad),
+            used.alt_m,
         )
         error_en = error_true_en - offset_ne[::-1]  # east/north, as the fix covariance
         distance[i] = float(np.hypot(*error_en))

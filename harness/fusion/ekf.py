@@ -36,11 +36,13 @@ dof at 99 %):
 * ``baro``: height above the ellipsoid (m), covariance (1, 1) m^2 of the white noise, the bias as
   the error term ``baro.bias``: baro and GNSS heights are used together, each with its own bias;
 * ``vision``: 2-D horizontal position, value (lat_rad, lon_rad), covariance (north, east) m^2. The
-  fix was computed with the estimated attitude, so its Jacobian includes the attitude error:
-  ``dz = dp_NE + L dtheta``, L the ground motion per attitude error averaged over the camera's rays
-  (``extra["rays_body"]``, body axes; the nadir ray by default; h the height above the flat
-  terrain: see ``_vision_lever``). ``extra["c_nb_used"]``, the body->NED matrix the fix was
-  computed with, lets a replayed fix account for updates that came in between.
+  fix was computed with the estimated attitude and height, so its Jacobian includes their errors:
+  ``dz = dp_NE - s dD + L dtheta``, L the ground motion per attitude error and s the mean
+  ``(r_N, r_E) / r_D``, both averaged over the rays the matcher aligned (``extra["rays_body"]``,
+  body axes: the harness gives the rays through the template's edge pixels; the nadir ray by
+  default; h the height above the flat terrain: see ``_vision_lever``). ``extra["c_nb_used"]`` and
+  ``extra["height_used_m"]``, the body->NED matrix and the height the fix was computed with, let a
+  replayed fix account for updates that came in between.
 
 A measurement refers to its capture time; it is applied at the epoch nearest that time and
 predicted there as ``p + v dt`` (``|dt| <= T / 2``; velocity is not extrapolated).
@@ -106,8 +108,11 @@ the five cross-date sweeps of session 9, 13 of 19 false alarms began within 3 s 
 (cross-date-formello seed 1 flagged 0.6 s after GNSS returned, INS + GNSS included, and GNSS stayed
 excluded for the rest of the flight); on cross-date-ucayali seed 2 a reset when GNSS returned was followed
 by a false alarm that excluded GNSS for the remaining 34 s while the estimate sat 240 m off. A spoofer
-that takes over exactly as GNSS returns gains those seconds. Velocity is the default: the drag shows in the
-velocity first, and a position window depends on how well the correlated GNSS errors are modelled.
+that takes over exactly as GNSS returns gains a little: in the test of that case (a 0.05 m/s^2 drag from
+the end of a 20 s outage) it is flagged at 79.8 s instead of 77.8 s without the settle, as the trace-ratio
+rule and the full window hold the monitor off for most of the settle anyway. Velocity is the default: the
+drag shows in the velocity first, and a position window depends on how well the correlated GNSS errors are
+modelled.
 """
 
 from __future__ import annotations
@@ -665,18 +670,27 @@ class StreamingFilter:
         if kind == "vision":
             # The fix was found with the attitude the AVL was given (extra["c_nb_used"]): an error
             # dtheta_used of that attitude moves the ground the camera sees, by ``lever @ dtheta_used``
-            # (:func:`_vision_lever`, averaged over the footprint's rays). With dtheta_used = dtheta +
+            # (:func:`_vision_lever`, averaged over the fix's rays). With dtheta_used = dtheta +
             # delta (delta: the state's attitude relative to the one used, non-zero after a replay),
             # the fix observes attitude too and is predicted with delta's part.
+            # A height error scales the footprint about the nadir point: the ground of ray r moves by
+            # dh (r_N, r_E) / r_D, i.e. by -dD times their mean (zero for a symmetric nadir view; not
+            # for a banked one or one whose edges lie to one side).
             c_nb = x[X_DCM].reshape(3, 3)
-            rays = np.asarray(m.extra.get("rays_body", _NADIR_RAY)).reshape(-1, 3)
-            lever = _vision_lever(rays @ c_nb.T, float(x[2]))
+            rays_ned = np.asarray(m.extra.get("rays_body", _NADIR_RAY)).reshape(-1, 3) @ c_nb.T
+            lever = _vision_lever(rays_ned, float(x[2]))
+            slope = (rays_ned[:, 0:2] / rays_ned[:, 2:3]).mean(axis=0)
+            h[:, 2] = -slope
+            h[:, 5] = -slope * dt
             h[:, 6:9] = lever
             used = m.extra.get("c_nb_used")
             if used is not None:
                 rel = c_nb @ np.asarray(used).T  # exp([delta x]) to first order
                 delta = 0.5 * np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]])
                 d[0:2] -= lever @ delta
+            height_used = m.extra.get("height_used_m")
+            if height_used is not None:  # the state's height at capture against the one the fix used
+                d[0:2] -= slope * (float(x[2]) - float(v[2]) * dt - float(height_used))
         return d[:n] - correlated, h
 
     def _apply(self, q: _Queued) -> None:

@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from harness.flight.trajectory import Trajectory
 from harness.rng import generator
-from harness.sensors.imu import gauss_markov
+from harness.sensors.gauss_markov import gauss_markov
 
 __all__ = ["BaroData", "simulate_baro"]
 

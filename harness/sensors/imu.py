@@ -41,9 +41,9 @@ from numpy.typing import NDArray
 
 from harness.flight.trajectory import Trajectory
 from harness.rng import generator
-from harness.sensors.recursion import first_order_recursion
+from harness.sensors.gauss_markov import gauss_markov
 
-__all__ = ["ImuGrade", "ImuData", "GRADES", "get_grade", "recorded_imu", "simulate_imu", "gauss_markov"]
+__all__ = ["ImuGrade", "ImuData", "GRADES", "get_grade", "recorded_imu", "simulate_imu"]
 
 FloatArray = NDArray[np.float64]
 
@@ -180,19 +180,6 @@ class ImuData:
     def __len__(self) -> int:
         """Number of samples."""
         return int(self.t_s.shape[0])
-
-
-def gauss_markov(rng: np.random.Generator, n: int, ncols: int, sigma: float, tau_s: float, dt_s: float) -> FloatArray:
-    """``n`` samples (n, ncols) of a stationary first-order Gauss-Markov process, exact discretisation.
-
-    ``x_0 ~ N(0, sigma^2)``, ``x_k = phi x_{k-1} + sigma sqrt(1 - phi^2) w_k`` with
-    ``phi = exp(-dt/tau)``: variance sigma^2 and autocorrelation exp(-|lag|/tau) at any ``dt_s``.
-    """
-    phi = math.exp(-dt_s / tau_s)
-    drive = rng.standard_normal((n, ncols))
-    drive[0] *= sigma
-    drive[1:] *= sigma * math.sqrt(-math.expm1(-2.0 * dt_s / tau_s))
-    return first_order_recursion(drive, phi)
 
 
 def _error_matrix(rng: np.random.Generator, scale_factor: float, misalignment_rad: float) -> FloatArray:

@@ -27,7 +27,7 @@ import numpy as np
 from harness.flight.trajectory import TrajectoryPoint
 from harness.geo.frames import EnuFrame
 from harness.geo.tile import MapTile
-from harness.sensors.camera import CameraFrame, CameraModel
+from harness.sensors.camera import CameraFrame, CameraModel, rotation_body_to_ned
 from harness.vision.edges import EdgeDetector
 from harness.vision.matching import MatchConfig, match, search_window
 from harness.vision.preprocess import to_gray
@@ -37,6 +37,7 @@ __all__ = [
     "MatchingGrid",
     "MapEdges",
     "MAX_MASKED_FRACTION",
+    "MAX_EDGE_RAYS",
     "grid_validity",
     "frame_validity",
     "masked_footprint_reason",
@@ -49,6 +50,7 @@ __all__ = [
 ]
 
 _GRID_STEPS = 5
+MAX_EDGE_RAYS = 256  # edge pixels (evenly spaced in raster order) a fix keeps as its rays
 _MAX_TEMPLATE_PX = 4096  # a footprint larger than this (very oblique view) is not matched
 _WHOLE_CELL = 0.999  # a decimated validity at least this is a wholly valid grid cell (area-average round-off)
 MAX_MASKED_FRACTION = 0.5  # a footprint more masked than this (frame or map) gives no fix
@@ -237,6 +239,9 @@ class AvlFix:
     stage_s: dict[str, float]
     surface: np.ndarray | None = None
     template_edges: np.ndarray | None = None
+    # Unit rays (K, 3), body axes, through the template's edge pixels as the fix's estimated pose saw
+    # them: the ground the matcher aligned, for the fix's attitude and height Jacobian (None: no fix).
+    edge_rays_body: np.ndarray | None = None
 
 
 def orthorectify(
@@ -412,4 +417,26 @@ class AvlPipeline:
             stage,
             result.surface if keep_arrays else None,
             template if keep_arrays else None,
+            self._edge_rays_body(template, mask, col0, row0, estimate),
         )
+
+    def _edge_rays_body(
+        self, template: np.ndarray, mask: np.ndarray, col0: int, row0: int, pose: TrajectoryPoint
+    ) -> np.ndarray | None:
+        """Unit rays (K, 3), body axes under ``pose``'s attitude, from the camera at ``pose`` to the
+        template's edge pixels (template pixel (0, 0) at grid (col0, row0)) on the flat ground;
+        at most :data:`MAX_EDGE_RAYS`, evenly spaced in raster order; None without an edge."""
+        rows, cols = np.nonzero((template != 0) & (mask != 0))
+        if rows.size == 0:
+            return None
+        pick = np.linspace(0, rows.size - 1, min(rows.size, MAX_EDGE_RAYS)).round().astype(np.intp)
+        k = self.map_edges.decimation
+        tile_col = (col0 + cols[pick] + 0.5) * k - 0.5
+        tile_row = (row0 + rows[pick] + 0.5) * k - 0.5
+        lat, lon = self.tile.pixel_to_latlon(tile_col.astype(np.float64), tile_row.astype(np.float64))
+        ground = self.enu.from_geodetic(lat, lon, np.zeros_like(lat))
+        camera = self.enu.from_geodetic(np.array(pose.lat_rad), np.array(pose.lon_rad), np.array(pose.alt_m))
+        east_north_up = ground - camera.reshape(1, 3)
+        ned = np.column_stack([east_north_up[:, 1], east_north_up[:, 0], -east_north_up[:, 2]])
+        ned /= np.linalg.norm(ned, axis=1, keepdims=True)
+        return np.asarray(ned @ rotation_body_to_ned(pose.rpy_rad))

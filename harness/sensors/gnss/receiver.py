@@ -58,6 +58,7 @@ from numpy.typing import NDArray
 
 from harness.flight.trajectory import Trajectory
 from harness.rng import generator
+from harness.sensors.gauss_markov import gauss_markov
 from harness.sensors.gnss.almanac import (
     Almanac,
     constellation,
@@ -99,7 +100,6 @@ from harness.sensors.gnss.scintillation import (
     slant_s4,
     track_lock,
 )
-from harness.sensors.recursion import first_order_recursion
 
 __all__ = [
     "Phase",
@@ -260,14 +260,6 @@ def _truth_at(trajectory: Trajectory, t_s: FloatArray) -> _Truth:
     alt = np.interp(t_s, tt, trajectory.alt_m)
     vel = np.stack([np.interp(t_s, tt, trajectory.v_ned_mps[:, i]) for i in range(3)], axis=-1)
     return _Truth(t_s, lat, lon, alt, geodetic_to_ecef(lat, lon, alt), vel)
-
-
-def _gauss_markov(n: int, dt_s: float, tau_s: float, rng: np.random.Generator) -> FloatArray:
-    """Unit-variance first-order Gauss-Markov series (n,), started in its stationary distribution."""
-    a = math.exp(-dt_s / tau_s)
-    draws = rng.standard_normal(n + 1)
-    drive = math.sqrt(1.0 - a * a) * draws[1:, None]
-    return first_order_recursion(drive, a, np.array([draws[0]]))[:, 0]
 
 
 def _hours_in(local_time_h: FloatArray, start_h: float, end_h: float) -> BoolArray:
@@ -490,7 +482,7 @@ def _pseudorange_errors(
     for s, prn in enumerate(prns):
         name = _link_name(prn)
         for term, sigma, tau in budget:
-            errors[:, s] += sigma * _gauss_markov(n_t, dt, tau, generator(seed, f"gnss.{term}.{name}"))
+            errors[:, s] += sigma * gauss_markov(generator(seed, f"gnss.{term}.{name}"), n_t, 1, 1.0, tau, dt)[:, 0]
         errors[:, s] += tracking[:, s] * generator(seed, f"gnss.track.{name}").standard_normal(n_t)
     for _, sigma, _ in budget:
         variance += sigma[:, None] ** 2

@@ -134,7 +134,7 @@ def _unit_field(
     n: int, tau0_s: float, rng: np.random.Generator, rate_hz: float, oversample: int
 ) -> NDArray[np.complex128]:
     """``n`` samples at ``rate_hz`` of the filtered, sub-sample-averaged field, E|xi|^2 = 1."""
-    from scipy import signal  # imported here: scipy.signal adds about 2 s to every start (harness.sensors.recursion)
+    from scipy import signal  # imported here: scipy.signal adds about 2 s to every start (harness.sensors.gauss_markov)
 
     fs = rate_hz * oversample
     b, a = signal.butter(2, butterworth_cutoff_hz(tau0_s), fs=fs)
