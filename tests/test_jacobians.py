@@ -129,9 +129,15 @@ def simulated_fix(
 
 
 def vision_innovation(
-    flt: StreamingFilter, camera: CameraModel, fix: tuple[float, float], dt_s: float, rpy_used: np.ndarray
+    flt: StreamingFilter,
+    camera: CameraModel,
+    fix: tuple[float, float],
+    dt_s: float,
+    rpy_used: np.ndarray,
+    height_used: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Innovation (2,) and Jacobian (2, 15) of a fix built by harness.navigation.vision_measurement."""
+    """Innovation (2,) and Jacobian (2, 15) of a fix built by harness.navigation.vision_measurement,
+    computed with attitude ``rpy_used`` and ``height_used`` (default: the state's height at capture)."""
     avl_fix = AvlFix(
         index=0,
         t_capture_s=flt.time_s + dt_s,
@@ -149,7 +155,8 @@ def vision_innovation(
         stage_s={},
     )
     x = flt._x
-    height_used = float(x[2] - x[5] * dt_s)  # the estimate's height at capture, as the AVL was given
+    if height_used is None:
+        height_used = float(x[2] - x[5] * dt_s)  # the estimate's height at capture, as the AVL was given
     pose_used = TrajectoryPoint(
         avl_fix.t_capture_s, x[0], x[1], height_used, x[3:6], rpy_used, np.zeros(3), np.zeros(3)
     )
@@ -249,6 +256,29 @@ def test_replayed_vision_fix_is_predicted_from_the_attitude_it_used(camera_name:
         assert np.linalg.norm(first_order) > 2.0 * remainder  # the effect is first order ...
         np.testing.assert_allclose(uncorrected, first_order, rtol=0, atol=remainder)
         assert np.linalg.norm(y) <= remainder, f"delta {delta}: innovation {y}, uncorrected {uncorrected}"
+
+
+@pytest.mark.parametrize("camera_name", list(CAMERAS))
+def test_replayed_vision_fix_is_predicted_from_the_height_it_used(camera_name: str) -> None:
+    """A banked fix computed with a height 5 m below the state's (an update came in between) and the
+    truth is the state: the innovation is zero (a ground point ``h r_NE / r_D`` is linear in h). Without
+    the correction it is the height error times the view's mean slope, ``-H_down * 5 m`` (about 1 m)."""
+    camera = CAMERAS[camera_name]
+    v_ned, rpy = POSES["banked"]
+    flt = make_filter(v_ned, rpy)
+    x_state = flt._x.copy()
+    rpy_state = rpy_from_dcm(x_state[X_DCM].reshape(3, 3))
+    below = 5.0
+    x_used = x_state.copy()
+    x_used[2] -= below
+    dx = np.zeros(15)
+    dx[2] = -below  # the truth (the state) lies 5 m above the height the fix used
+    fix = simulated_fix(camera, x_used, dx, 0.0, rotation_body_to_ned(rpy_state))
+    y, h = vision_innovation(flt, camera, fix, 0.0, rpy_state, height_used=float(x_used[2]))
+    uncorrected = vision_innovation(flt, camera, fix, 0.0, rpy_state)[0]
+    assert np.linalg.norm(uncorrected) > 0.5
+    np.testing.assert_allclose(uncorrected, -h[:, 2] * below, rtol=0, atol=1e-4)
+    assert np.linalg.norm(y) < 1e-4, f"innovation {y}, uncorrected {uncorrected}"
 
 
 # --------------------------------------------------------------------------- every kind: self-consistency
