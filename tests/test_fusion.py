@@ -524,12 +524,13 @@ def test_a_vision_update_the_guard_refuses_leaves_no_trace_and_keeps_its_chain(t
     assert 0.5 < math.sqrt(cov[0, 0]) < 5.0
 
 
-def test_the_spoofing_monitor_settles_after_a_reset_and_after_an_outage(truth: Trajectory) -> None:
-    """A persistent 112 m jump at 80 s: four gated GNSS positions, then a reset. The state jumps there, so
-    the innovations that follow are not white: the monitor empties its windows and sits out for
-    ``spoof_settle_s`` (on the Ucayali scenario, seed 2, a reset after an outage was followed by a false
-    drag-off alarm that excluded GNSS for the rest of the flight). Likewise when GNSS returns after an
-    outage (cross-date-formello seed 1 flagged GNSS 0.6 s after it returned, INS + GNSS included)."""
+def test_the_spoofing_monitor_settles_after_an_outage_but_watches_through_a_jump(truth: Trajectory) -> None:
+    """When GNSS returns after an outage the state jumps to it, so the innovations that follow are not
+    white: the monitor empties its windows and sits out for ``spoof_settle_s`` (cross-date-formello seed 1
+    flagged GNSS 0.6 s after it returned, INS + GNSS included; on cross-date-ucayali seed 2 a reset as
+    GNSS returned was followed by a false alarm). A persistent 112 m jump at 80 s while GNSS is in use
+    (four gated positions, then a reset) is no resumption: the monitor keeps its full windows through
+    the reset, and the jump raises no alarm (a drag-off that jumps is caught: the next test)."""
     settle = FilterConfig().spoof_settle_s
     jump = np.array([75.0 * GNSS_SIGMA_M[0], 0.0, 0.0])
     measurements = []
@@ -541,15 +542,13 @@ def test_the_spoofing_monitor_settles_after_a_reset_and_after_an_outage(truth: T
     flt = StreamingFilter(ins(truth, "industrial", 3), truth.at(0.0), FilterConfig())
     for m in measurements:
         flt.add(m)
-    flt.advance_to(80.7)
-    assert len(flt._book.windows[1]) == FilterConfig().spoof_window  # full before the reset
     flt.advance_to(80.9)
     reasons = [u.reason for u in flt.solution().updates if u.kind == "gnss" and u.t_capture_s >= 80.0]
     assert reasons == ["gated", "gated", "gated", "gated", "reset"]
-    flt.advance_to(80.8 + settle - 0.3)
-    assert flt._book.windows == ((), ())  # still settling
-    flt.advance_to(80.8 + settle + 2.0)
-    assert 5 <= len(flt._book.windows[1]) <= 12  # watching again: about 2 s of 5 Hz velocity
+    flt.advance_to(82.0)
+    assert len(flt._book.windows[1]) == FilterConfig().spoof_window  # still watching, full window
+    flt.advance_to(flt.end_s)
+    assert math.isnan(flt.solution().spoof_detected_s)
 
     returned = StreamingFilter(ins(truth, "industrial", 3), truth.at(0.0), FilterConfig())
     for m in gnss(truth, 3, outage=(40.0, 70.0)):
@@ -559,6 +558,26 @@ def test_the_spoofing_monitor_settles_after_a_reset_and_after_an_outage(truth: T
     returned.advance_to(70.0 + settle + 2.0)
     assert 5 <= len(returned._book.windows[1]) <= 12
     assert math.isnan(returned.solution().spoof_detected_s)
+
+
+def test_a_drag_off_that_jumps_the_gnss_position_is_still_caught(truth: Trajectory) -> None:
+    """The drag-off of the first spoofing test (0.05 m/s^2 from 60 s) with a 30 m position step at 63 s:
+    the step is gated, then reset to. Were a reset of GNSS in use to restart the settle, every jump
+    would blind the monitor for 20 s; measured on the spoofing-drag scenario (session 12), vision
+    fixes pulling against the drag caused three resets in 9 s, the monitor never completed a window
+    and the SVR row followed the spoofer to 224 m. Here it is flagged within 15 s of the drag's start
+    (reached: 71.8 s), before the true error reaches 5 m (never flagged, without the rule)."""
+    start = 60.0
+    spoofed = []
+    for m in gnss(truth, 7, drag=(start, 0.05, 2.0)):
+        if m.kind == "gnss" and m.t_capture_s >= start + 3.0:
+            lat, lon, h = (float(v) for v in m.value)
+            m = replace(m, value=np.array(offset_geodetic(lat, lon, h, np.array([30.0, 0.0, 0.0]))))
+        spoofed.append(m)
+    watched = run(truth, 7, spoofed)
+    assert start < watched.spoof_detected_s < start + 15.0
+    i = np.searchsorted(watched.t_s, watched.spoof_detected_s)
+    assert horizontal_error(watched, truth)[i] < 5.0
 
 
 def test_with_gnss_in_use_a_vision_fix_calibrates_its_own_errors_and_leaves_the_navigation_to_gnss(

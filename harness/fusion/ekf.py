@@ -101,8 +101,13 @@ While flagged the INS coasts and the innovations share its error, so the test be
 ``ybar^T (H P H^T + R / n)^-1 ybar`` over full windows of both GNSS kinds collected since the
 detection; GNSS is readmitted when both are back under their 99 % gates. The monitor sits out
 (emptying its windows) while the prediction is less certain than the measurement (trace ratio
-``spoof_settle_ratio``), and for ``spoof_settle_s`` after GNSS positions resume: the first accepted
-after more than ``gnss_in_use_s`` without one (the flight's start, the end of an outage) or a reset.
+``spoof_settle_ratio``), and for ``spoof_settle_s`` after GNSS positions resume: the first one applied
+(accepted, or reset to) after more than ``gnss_in_use_s`` without one (the flight's start, the end of an
+outage). A reset of GNSS that was in use when its rejections began is no resumption and does not restart
+the settle: the position jumped, or vision held the estimate against a drag. Measured on spoofing-drag
+(session 12): the SVR's fixes, finer than GNSS and so navigating, pulled against the drag; three GNSS
+resets in 9 s each restarted the settle, the monitor never completed a window and the run followed the
+spoofer to 224 m; without the restart it flags GNSS 20 s into the drag (60 to 61 s) and ends 1.7 m off.
 While the filter re-converges its innovations are not white, whatever its covariance says: measured on
 the five cross-date sweeps of session 9, 13 of 19 false alarms began within 3 s of the end of the outage
 (cross-date-formello seed 1 flagged 0.6 s after GNSS returned, INS + GNSS included, and GNSS stayed
@@ -360,9 +365,10 @@ class _Book(NamedTuple):
     vision_chain: tuple[
         tuple[FloatArray, FloatArray], ...
     ]  # (innovation, its covariance) of consecutive rejected fixes
-    gnss_accepted_s: float  # state time of the last accepted GNSS position
-    gnss_returned_s: float  # state time GNSS positions resumed (after a gap or a reset): the monitor settles
+    gnss_accepted_s: float  # state time of the last GNSS position applied (accepted or reset)
+    gnss_returned_s: float  # state time GNSS positions resumed (after a gap): the monitor settles
     gnss_variance_m2: float  # mean horizontal error variance of the last accepted GNSS position (white + terms)
+    gnss_jumped: bool  # GNSS was in use when its current run of position rejections began
 
 
 _EMPTY_WINDOWS: tuple[tuple[tuple[int, FloatArray], ...], ...] = ((), ())
@@ -457,6 +463,7 @@ class StreamingFilter:
             -math.inf,
             -math.inf,
             math.inf,
+            False,
         )
         length = max(1, math.ceil(config.replay_window_s / self._period)) + 1
         self._history: History[_Book, _Queued] = History(length)
@@ -757,10 +764,13 @@ class StreamingFilter:
             book = book._replace(rejections=_set(book.rejections, k, count))
         if kind == "vision" and chain is not book.vision_chain:
             book = book._replace(vision_chain=chain)
-        if kind == "gnss" and (reason == "reset" or (reason == "accepted" and not gnss_in_use)):
-            book = book._replace(gnss_returned_s=t_apply)  # the monitor settles from here (module doc)
-        if kind == "gnss" and reason == "accepted":
-            book = book._replace(gnss_accepted_s=t_apply, gnss_variance_m2=_horizontal_variance(m))
+        if kind == "gnss":
+            if reason == "gated" and count == 1:
+                book = book._replace(gnss_jumped=gnss_in_use)
+            if (reason == "accepted" and not gnss_in_use) or (reason == "reset" and not book.gnss_jumped):
+                book = book._replace(gnss_returned_s=t_apply)  # the monitor settles from here (module doc)
+            if reason in ("accepted", "reset"):
+                book = book._replace(gnss_accepted_s=t_apply, gnss_variance_m2=_horizontal_variance(m))
         applied = reason in _APPLIED
         self._book = book
         if applied and gain is not None:
