@@ -528,9 +528,10 @@ def test_the_spoofing_monitor_settles_after_an_outage_but_watches_through_a_jump
     """When GNSS returns after an outage the state jumps to it, so the innovations that follow are not
     white: the monitor empties its windows and sits out for ``spoof_settle_s`` (cross-date-formello seed 1
     flagged GNSS 0.6 s after it returned, INS + GNSS included; on cross-date-ucayali seed 2 a reset as
-    GNSS returned was followed by a false alarm). A persistent 112 m jump at 80 s while GNSS is in use
-    (four gated positions, then a reset) is no resumption: the monitor keeps its full windows through
-    the reset, and the jump raises no alarm (a drag-off that jumps is caught: the next test)."""
+    GNSS returned was followed by a false alarm: GNSS returning 112 m away, gated then reset to,
+    settles too). A persistent 112 m jump at 80 s while GNSS is in use (four gated positions, then a
+    reset) is no resumption: the monitor keeps its full windows through the reset, and the jump raises
+    no alarm (a drag-off that jumps is caught: the next test)."""
     settle = FilterConfig().spoof_settle_s
     jump = np.array([75.0 * GNSS_SIGMA_M[0], 0.0, 0.0])
     measurements = []
@@ -558,6 +559,21 @@ def test_the_spoofing_monitor_settles_after_an_outage_but_watches_through_a_jump
     returned.advance_to(70.0 + settle + 2.0)
     assert 5 <= len(returned._book.windows[1]) <= 12
     assert math.isnan(returned.solution().spoof_detected_s)
+
+    # GNSS returning 112 m away is gated, then reset to: that reset ends an outage and starts the settle
+    jumped = StreamingFilter(ins(truth, "industrial", 3), truth.at(0.0), FilterConfig())
+    for m in gnss(truth, 3, outage=(40.0, 70.0)):
+        if m.kind == "gnss" and m.t_capture_s >= 70.0:
+            lat, lon, h = (float(v) for v in m.value)
+            m = replace(m, value=np.array(offset_geodetic(lat, lon, h, jump)))
+        jumped.add(m)
+    jumped.advance_to(70.9)
+    reasons = [u.reason for u in jumped.solution().updates if u.kind == "gnss" and u.t_capture_s >= 70.0]
+    assert reasons == ["gated", "gated", "gated", "gated", "reset"]
+    jumped.advance_to(70.8 + settle - 0.3)
+    assert jumped._book.windows == ((), ())
+    jumped.advance_to(70.8 + settle + 2.0)
+    assert 5 <= len(jumped._book.windows[1]) <= 12
 
 
 def test_a_drag_off_that_jumps_the_gnss_position_is_still_caught(truth: Trajectory) -> None:
