@@ -244,7 +244,7 @@ def vision_measurement(
         MATCHER_WHITE_FRACTION * north_east,
         {
             "frame": fix.index,
-            "rays_body": rays_body if fix.edge_rays_body is None else fix.edge_rays_body,
+            "rays_body": fix.rays_body(rays_body),
             "c_nb_used": rotation_body_to_ned(pose_used.rpy_rad),
             "height_used_m": pose_used.alt_m,
         },

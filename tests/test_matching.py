@@ -303,9 +303,22 @@ def test_config_defaults_and_validation() -> None:
     assert MatchConfig(matcher="ccorr").peak_threshold == 0.25
     assert MatchConfig(matcher="ncc").peak_threshold == 0.05
     assert MatchConfig(matcher="ccorr", min_peak=0.5).peak_threshold == 0.5
-    for bad in ({"matcher": "sad"}, {"min_peak_ratio": 1.0}, {"min_peak": 0.0}, {"exclusion_px": 0}):
-        with pytest.raises(ValueError):
-            MatchConfig(**bad)
+    # the boundaries are part of the contract: each edge value on its allowed side is accepted ...
+    for edge in ({"min_peak": 1.0}, {"min_peak": 1e-9}, {"min_peak_ratio": 1.0 + 1e-9}, {"exclusion_px": 1}):
+        MatchConfig(**edge)
+    MatchConfig(min_template_edges=1)
+    # ... and each one just past it is refused with a message naming the field
+    bad_values = {
+        "matcher": "sad",
+        "min_peak_ratio": 1.0,
+        "min_peak": 0.0,
+        "exclusion_px": 0,
+        "min_template_edges": 0,
+    }
+    for field, value in [*bad_values.items(), ("min_peak", 1.0 + 1e-9), ("min_peak", -0.1)]:
+        with pytest.raises(ValueError, match=field) as error:
+            MatchConfig(**{field: value})
+        assert repr(value) in str(error.value) or str(value) in str(error.value)
 
 
 def test_match_rejects_bad_inputs(map_edges: np.ndarray) -> None:

@@ -109,7 +109,6 @@ def _matcher_errors(run: NavRun, result: MissionResult) -> tuple[np.ndarray, np.
     was given, and that error's squared Mahalanobis length under the fix's covariance plus the map's
     registration variance (NaN without a fix)."""
     truth = {f.index: f.pose for f in result.frames}
-    rays = result.camera_rays_body
     registration = np.eye(2) * result.registration_sigma_m**2  # the filter holds it as a state
     distance = np.full(len(run.fixes), np.nan)
     m2 = np.full(len(run.fixes), np.nan)
@@ -121,7 +120,7 @@ def _matcher_errors(run: NavRun, result: MissionResult) -> tuple[np.ndarray, np.
             pose.lat_rad, pose.lon_rad
         )
         offset_ne = attitude_offset_ne_m(
-            rays if fix.edge_rays_body is None else fix.edge_rays_body,
+            fix.rays_body(result.camera_rays_body),
             rotation_body_to_ned(pose.rpy_rad),
             pose.alt_m,
             rotation_body_to_ned(used.rpy_rad),

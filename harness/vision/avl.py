@@ -243,6 +243,11 @@ class AvlFix:
     # them: the ground the matcher aligned, for the fix's attitude and height Jacobian (None: no fix).
     edge_rays_body: np.ndarray | None = None
 
+    def rays_body(self, camera_rays_body: np.ndarray) -> np.ndarray:
+        """The unit rays (K, 3), body axes, the fix's position rests on: its edge rays, or
+        ``camera_rays_body`` (rays chosen for the camera, e.g. its footprint's) when it has none."""
+        return camera_rays_body if self.edge_rays_body is None else self.edge_rays_body
+
 
 def orthorectify(
     image: np.ndarray,
