@@ -199,9 +199,25 @@ def check_planted(planted: Planted) -> bool:
     return outcomes[0] == 0 and outcomes[1] == 1
 
 
+def kept_results(report: Path) -> dict[str, tuple[str, list[str]]]:
+    """Module name -> (its table row, its survivor lines) in an existing report: what a module whose
+    verdicts are not in the work folder (a fresh clone, a cleared cache) keeps until it is run again."""
+    if not report.exists():
+        return {}
+    kept: dict[str, tuple[str, list[str]]] = {}
+    lines = report.read_text(encoding="utf-8").splitlines()
+    for line in lines:
+        name = line.split("|")[1].strip() if line.startswith("| ") else ""
+        if name in {m.name for m in MODULES}:
+            kept[name] = (line, [s for s in lines if s.startswith(f"- {name} `")])
+    return kept
+
+
 def write_report(rows: list[tuple[Module, dict[str, str], float | None]], planted: list[tuple[Planted, bool]]) -> None:
-    """results/mutation.md, written to a temporary file and renamed."""
+    """results/mutation.md, written to a temporary file and renamed. A module with no verdicts in the
+    work folder keeps its row and survivors from the report being replaced."""
     judged: dict[str, dict[str, str]] = tomllib.loads(SURVIVORS.read_text(encoding="utf-8"))
+    kept = kept_results(REPORT)
     lines = [
         "# Mutation testing",
         "",
@@ -213,13 +229,19 @@ def write_report(rows: list[tuple[Module, dict[str, str], float | None]], plante
         "gray histogram and `otsu_level` in `preprocess`) are not mutated: their tests compare them with",
         "independent references instead (numpy's packbits on every byte and level, np.bincount, OpenCV's",
         "Otsu on 600 histograms). A module whose source changed after its run keeps its old verdicts",
-        "until `make mutation` reruns it (`ekf` is a partial run of an older source, `scintillation` a partial run).",
+        "until `make mutation` reruns it; a module not in `.cache/mutation/` keeps its row and survivors from",
+        "the report it replaces.",
         "",
         "| module | source | tests | killed | survived | timeout | no tests | not run | total | killed % | minutes |",
         "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     notes: list[str] = []
     for module, result, seconds in rows:
+        if not result and module.name in kept:
+            row, survivors = kept[module.name]
+            lines.append(row)
+            notes += survivors
+            continue
         count = {s: sum(1 for v in result.values() if v == s) for s in VERDICTS}
         total = len(result)
         share = f"{100.0 * (count['killed'] + count['timeout']) / total:.1f}" if total else "not run"
