@@ -15,6 +15,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from harness.errors import HarnessError, ScenarioError
 from harness.flight.jsbsim_flight import FlightResult, Waypoint, fly_script, fly_waypoints
@@ -245,22 +246,27 @@ def run_mission(scenario: Scenario, progress: Progress | None = None, workers: i
     """Fly once, render the frames and the sensors once, then run every navigation configuration.
 
     The navigation runs are independent once the frames and sensor records exist: with ``workers`` > 1
-    they run on that many forked processes (:mod:`harness.forked`), with the same results. OpenCV runs
-    on one thread meanwhile (:func:`single_threaded_opencv`), so the results do not depend on the
-    machine's core count."""
-    with single_threaded_opencv():
+    they run on that many forked processes (:mod:`harness.forked`), with the same results. OpenCV and
+    the BLAS run on one thread meanwhile (:func:`single_threaded_numerics`), so the results do not
+    depend on the machine's core count."""
+    with single_threaded_numerics():
         return _run_mission(scenario, progress, workers)
 
 
 @contextmanager
-def single_threaded_opencv() -> Iterator[None]:
-    """OpenCV's thread pool set to one thread inside the block, restored after it. Some of its parallel
-    code paths are not thread-count invariant: the default scenario's Canny RMS error was 1.0363795 m
-    with 2 threads and 1.0363792 m with 1 (session 8), so a table would differ across machines."""
+def single_threaded_numerics() -> Iterator[None]:
+    """OpenCV's thread pool and the BLAS's (numpy's OpenBLAS, through threadpoolctl) set to one thread
+    inside the block, restored after it. Neither is thread-count invariant, and a closed loop can
+    amplify a last-bit difference: the default scenario's Canny RMS error was 1.0363795 m with 2
+    OpenCV threads and 1.0363792 m with 1 (session 8); cross-date-idaho seed 5's Sobel outage RMS
+    was 7.50 m with OpenBLAS on 2 threads (``harness run`` on 2 cores) and 5.90 m on 1 (a Dask
+    worker, whose nanny sets one BLAS thread), a fix accepted in one and not in the other
+    (session 13). Forked navigation workers inherit both settings."""
     before = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
-        yield
+        with threadpool_limits(limits=1, user_api="blas"):
+            yield
     finally:
         cv2.setNumThreads(before)
 

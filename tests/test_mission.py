@@ -14,7 +14,7 @@ import pytest
 from harness.errors import OutputError, ScenarioError
 from harness.eval.report import navigation_table, run_errors
 from harness.io.run_folder import write_run
-from harness.mission import run_mission, single_threaded_opencv
+from harness.mission import run_mission, single_threaded_numerics
 from harness.navigation import core_schedule
 from harness.resources import MAPS_DIR
 from harness.scenario import load_scenario
@@ -382,18 +382,28 @@ def test_a_busy_core_drops_frames_in_a_run_and_the_used_fixes_are_as_old_as_the_
     assert ages and all(a == pytest.approx(1.2) for a in ages)
 
 
-def test_opencv_runs_on_one_thread_during_a_mission_and_gets_its_pool_back_after() -> None:
-    """Some OpenCV code paths are not thread-count invariant, so a mission pins its pool to one thread."""
+def test_opencv_and_blas_run_on_one_thread_during_a_mission_and_get_their_pools_back_after() -> None:
+    """Neither OpenCV's nor OpenBLAS's parallel code paths are thread-count invariant, so a mission pins
+    both pools to one thread (cross-date-idaho seed 5's Sobel row moved by 1.6 m with the BLAS's)."""
     import cv2
+    from threadpoolctl import threadpool_info, threadpool_limits
 
+    def blas_threads() -> set[int]:
+        return {pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"}
+
+    assert blas_threads(), "numpy's BLAS is not visible to threadpoolctl"
     before = cv2.getNumThreads()
     cv2.setNumThreads(2)
     try:
-        with single_threaded_opencv():
-            assert cv2.getNumThreads() == 1
-        assert cv2.getNumThreads() == 2
-        with pytest.raises(RuntimeError), single_threaded_opencv():
-            raise RuntimeError("a failing run")
-        assert cv2.getNumThreads() == 2
+        with threadpool_limits(limits=2, user_api="blas"):
+            with single_threaded_numerics():
+                assert cv2.getNumThreads() == 1
+                assert blas_threads() == {1}
+            assert cv2.getNumThreads() == 2
+            assert blas_threads() == {2}
+            with pytest.raises(RuntimeError), single_threaded_numerics():
+                raise RuntimeError("a failing run")
+            assert cv2.getNumThreads() == 2
+            assert blas_threads() == {2}
     finally:
         cv2.setNumThreads(before)
