@@ -144,6 +144,23 @@ def test_true_position_outside_the_window_is_rejected(map_edges: np.ndarray, mat
     assert abs(far.col - TRUE_COL) > 50
 
 
+@pytest.mark.parametrize("side", ["left", "right", "top", "bottom"])
+def test_a_peak_on_any_border_of_an_oblong_window_is_rejected(map_edges: np.ndarray, side: str) -> None:
+    """The border test checks each axis against its own extent: in a window 41 positions wide and 11
+    tall (or the reverse), the true position 3 px beyond any side tops out on that side's border."""
+    template = _cut(map_edges)
+    th, tw = template.shape
+    long, short, beyond = 41, 11, 3
+    wide = side in ("top", "bottom")  # the window is long along the border the peak lies on
+    cols, rows = (long, short) if wide else (short, long)
+    col0 = TRUE_COL - cols // 2 if wide else (TRUE_COL + beyond if side == "left" else TRUE_COL - beyond - cols + 1)
+    row0 = TRUE_ROW - rows // 2 if not wide else (TRUE_ROW + beyond if side == "top" else TRUE_ROW - beyond - rows + 1)
+    window = SearchWindow(col0, row0, cols + tw - 1, rows + th - 1)
+    result = match(map_edges, template, None, window, float(TRUE_COL), float(TRUE_ROW), MatchConfig())
+    assert result.surface is not None and result.surface.shape == (rows, cols)
+    assert not result.accepted and "peak on the search border" in result.reason
+
+
 @pytest.mark.parametrize("matcher", MATCHERS)
 def test_repetitive_pattern_is_ambiguous(matcher: Matcher) -> None:
     grid = np.zeros((600, 600), np.uint8)
