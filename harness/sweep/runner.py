@@ -96,9 +96,10 @@ def is_complete(folder: Path, scenario_hash: str, code: str) -> bool:
 def fly(task: RunTask) -> RunOutcome:
     """Fly one scenario and write its run folder and done-marker (the Dask task); idempotent.
 
-    The task computes on one thread: Dask's nanny makes numpy's BLAS do so (``OMP_NUM_THREADS=1``) and
-    :func:`~harness.mission.run_mission` OpenCV, whose thread pool would otherwise take every core of
-    the machine in every worker process, and workers sized one per core would contend for them."""
+    The task computes on one thread: :func:`~harness.mission.run_mission` pins OpenCV's and the BLAS's
+    pools to one (Dask's nanny also sets ``OMP_NUM_THREADS=1``), which would otherwise take every core
+    of the machine in every worker process, and workers sized one per core would contend for them;
+    a sweep's run and ``harness run`` of the same scenario and seed compute the same digits."""
     from harness.io.run_folder import write_run
     from harness.mission import run_mission
 
