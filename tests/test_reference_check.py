@@ -55,6 +55,29 @@ def test_each_tolerance_class() -> None:
         assert found[0].exceeded is exceeded, (old, new, found[0].line())
 
 
+SWEEP_PAGE = """### RMS horizontal error, outage phase
+
+| pipeline  | seeds | median (m) | median 95 % CI | a wins (%) | of them beyond INS + GNSS's 99 % bound |
+|-----------|-------|------------|----------------|------------|----------------------------------------|
+| sobel/ncc | 8     | 7.88       | [6.24, 9.65]   | 50.0       | 0                                      |
+"""
+
+
+def test_interval_bounds_and_counts_under_a_percent_heading_are_not_percentages() -> None:
+    """A "95 % CI" column holds metres: its bounds are statistics (5 % or 0.1), not percentages (2 points);
+    a count of seeds "beyond the 99 % bound" is not a percentage either; "(%)" columns are."""
+    cases = [  # (old, new, exceeded?)
+        ("[6.24, 9.65]", "[6.24, 9.90]", False),  # 5 % of 9.65 = 0.48
+        ("[6.24, 9.65]", "[5.90, 9.65]", True),  # 0.34 > 5 % of 6.24; within 2 "points"
+        ("| 50.0       | 0 ", "| 50.0       | 1 ", True),  # one more seed beyond the bound
+        ("| 50.0       |", "| 51.9       |", False),  # a percentage: 2 points
+        ("| 50.0       |", "| 52.5       |", True),
+    ]
+    for old, new, exceeded in cases:
+        (found,) = compare_pages("sweep.md", SWEEP_PAGE, _changed(old, new, SWEEP_PAGE))
+        assert found.exceeded is exceeded, (old, new, found.line())
+
+
 def test_structure_and_text_must_match() -> None:
     assert compare_pages("d", PAGE, _changed("| svr-float/ncc |", "| canny/ncc     |"))[0].exceeded
     assert compare_pages("d", PAGE, _changed("| RMS (m) |", "| RMSE (m) |"))[0].exceeded

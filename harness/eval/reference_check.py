@@ -8,7 +8,8 @@ header. A number's tolerance depends on what it is:
 - ``statistic``: RMS, percentiles, protection levels and every other figure: 5 % or 0.1;
 - ``extreme``: maxima and end-of-phase errors (columns named ``max`` or ``end of``): 10 % or 0.5;
 - ``count``: fix and frame counts: 2 % of the pipeline's frames (at least 1);
-- ``percent``: percentages (a ``%`` in the column or after the number): 2 points.
+- ``percent``: percentages (a column whose unit is %, or a ``%`` after the number): 2 points; the
+  bounds of a "95 % CI" column are statistics.
 
 Prose lines are compared with their numbers under the ``extreme`` tolerance; the versions line
 (``Made with ...``) is reported but never fails the check. Bit-identical pages give no difference.
@@ -86,8 +87,14 @@ def _split(text: str) -> tuple[list[_Table], list[str]]:
     return tables, prose
 
 
+def _is_percent_column(column: str) -> bool:
+    """A column of percentages: its unit is % ("used (%)", "misleading (% of time)", "killed %"), not a
+    column that names a probability ("mean 95 % CI", "beyond INS + GNSS's 99 % bound")."""
+    return "(%" in column or column.endswith(" %")
+
+
 def _kind(table: _Table, column: str, row: str) -> str:
-    if "%" in column:
+    if _is_percent_column(column):
         return "percent"
     if column in _COUNT_COLUMNS:
         return "count"
