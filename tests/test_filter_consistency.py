@@ -95,7 +95,15 @@ def nis_per_time(runs: list[NavSolution], kind: str) -> np.ndarray:
     return np.array([np.mean([d[t] for d in per_run]) for t in common])
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+# The bubble and jamming cases take 45 to 70 s of a worker each: `make test-slow` (and CI) runs them,
+# the fast default keeps the day case (session 13: with all three, `make test` from a fresh clone took
+# 15 min 27 s, over its 15-minute budget).
+SLOW_CASES = ("evening-bubble", "jamming")
+
+
+@pytest.mark.parametrize(
+    "case", [pytest.param(c, id=c.id, marks=[pytest.mark.slow] if c.id in SLOW_CASES else []) for c in CASES]
+)
 def test_time_averaged_nees_and_nis_inside_the_95_percent_band(route: Trajectory, case: Case) -> None:
     """NEES of position and velocity (3 dof), NIS of GNSS position and velocity (3) and baro (1)."""
     runs = [run(route, case, seed) for seed in range(N_RUNS)]
