@@ -205,10 +205,11 @@ def kept_results(report: Path) -> dict[str, tuple[str, list[str]]]:
     if not report.exists():
         return {}
     kept: dict[str, tuple[str, list[str]]] = {}
+    names = {m.name for m in MODULES}
     lines = report.read_text(encoding="utf-8").splitlines()
     for line in lines:
         name = line.split("|")[1].strip() if line.startswith("| ") else ""
-        if name in {m.name for m in MODULES}:
+        if name in names:
             kept[name] = (line, [s for s in lines if s.startswith(f"- {name} `")])
     return kept
 
