@@ -11,6 +11,16 @@ header. A number's tolerance depends on what it is:
 - ``percent``: percentages (a column whose unit is %, or a ``%`` after the number): 2 points; the
   bounds of a "95 % CI" column are statistics.
 
+A ``statistic`` with its committed 95 % interval "[lo, hi]" in the next column (a sweep's "median (m)"
+then "median 95 % CI", "mean difference (m)" then "95 % CI (m)") is within tolerance under 5 % or 0.1,
+or when the regenerated value lies inside [lo, hi]; each bound of that interval under 5 % or 0.1, or
+when it moved by at most the committed width hi - lo. Another CPU can flip one seed's closed loop, and
+the interval says how far the statistic then moves; the width is the farthest the statistic itself may
+move inside it, and a bootstrap bound moves further than its statistic when one seed changes (the
+resamples drawing that seed several times make the tails). The INS-only and INS + GNSS rows keep the
+``reference`` rule (no visual fix to flip); counts, percentages, verdicts and "5 of 8" cells have no
+interval beside them and keep theirs; a table without a "95 % CI" column has only the rules above.
+
 Prose lines are compared with their numbers under the ``extreme`` tolerance; the versions line
 (``Made with ...``) is reported but never fails the check. Bit-identical pages give no difference.
 """
@@ -19,6 +29,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from typing import NamedTuple
 
 from harness.navigation import INS_GNSS, INS_ONLY
 
@@ -34,6 +45,9 @@ _COUNT_FRACTION = 0.02
 _REFERENCE_ROWS = (INS_ONLY, INS_GNSS)
 _COUNT_COLUMNS = ("fixes tried", "matcher accepted", "used", "used >3 px off", "frames", "of them >3 px off")
 _NUMBER = re.compile(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?%?")
+_CI = "95 % CI"
+_INTERVAL = re.compile(r"\[(-?\d+(?:\.\d+)?), (-?\d+(?:\.\d+)?)\]")
+_EPSILON = 1e-12
 _VERSIONS_PREFIX = "Made with "
 
 
@@ -52,6 +66,25 @@ class Difference:
         """One human-readable line."""
         verdict = "EXCEEDS" if self.exceeded else "within"
         return f"{self.page}: {self.where}: {self.committed!r} -> {self.regenerated!r} ({verdict} {self.tolerance})"
+
+
+@dataclass(frozen=True)
+class _Interval:
+    """A sweep statistic's committed 95 % interval, judging the statistic or (``bound``) its own bounds."""
+
+    low: float
+    high: float
+    bound: bool
+
+    def judge(self, committed: float, regenerated: float) -> tuple[bool, str]:
+        """(within, rule text): the statistic inside the interval, a bound moved by at most its width."""
+        interval = f"the committed 95 % CI [{self.low:g}, {self.high:g}]"
+        if self.bound:
+            width = self.high - self.low
+            ok = abs(regenerated - committed) <= width + _EPSILON
+            return ok, f"bound moved by {'at most' if ok else 'more than'} the width {width:g} of {interval}"
+        ok = self.low - _EPSILON <= regenerated <= self.high + _EPSILON
+        return ok, f"{'inside' if ok else 'outside'} {interval}"
 
 
 @dataclass(frozen=True)
@@ -105,28 +138,57 @@ def _kind(table: _Table, column: str, row: str) -> str:
     return "statistic"
 
 
-def _within(a: float, b: float, kind: str, frames: float) -> tuple[bool, str]:
+def _interval(table: _Table, row: tuple[str, ...], column: int) -> _Interval | None:
+    """The committed interval that also judges this cell: the cell's own ("... 95 % CI ..." column) or
+    the one right of it; None when there is none or it is not "[lo, hi]"."""
+    bound = _CI in table.columns[column]
+    beside = column if bound else column + 1
+    if beside >= len(table.columns) or _CI not in table.columns[beside]:
+        return None
+    match = _INTERVAL.fullmatch(row[beside])
+    return None if match is None else _Interval(float(match[1]), float(match[2]), bound)
+
+
+class _Verdict(NamedTuple):
+    """One number's verdict; ``by_interval`` when only its committed 95 % interval admitted it."""
+
+    within: bool
+    tolerance: str
+    by_interval: bool = False
+
+
+def _within(a: float, b: float, kind: str, frames: float, interval: _Interval | None) -> _Verdict:
     if kind == "count":
         allowed = max(1.0, _COUNT_FRACTION * frames)
-        return abs(a - b) <= allowed, f"count tolerance {allowed:g} (2 % of {frames:g} frames)"
+        return _Verdict(abs(a - b) <= allowed, f"count tolerance {allowed:g} (2 % of {frames:g} frames)")
     absolute, relative = TOLERANCES[kind]
     allowed = max(absolute, relative * abs(a))
-    return abs(a - b) <= allowed + 1e-12, f"{kind} tolerance {allowed:.4g}"
+    within, text = abs(a - b) <= allowed + _EPSILON, f"{kind} tolerance {allowed:.4g}"
+    if within or interval is None:
+        return _Verdict(within, text)
+    inside, rule = interval.judge(a, b)
+    return _Verdict(inside, rule if inside else f"{text}; {rule}", inside)
 
 
-def _compare_cells(a: str, b: str, kind: str, frames: float) -> tuple[bool, str] | None:
-    """None when the cells are equal; else (within tolerance, tolerance text)."""
+def _compare_cells(
+    a: str, b: str, kind: str, frames: float, interval: _Interval | None = None
+) -> tuple[bool, str] | None:
+    """None when the cells are equal; else (within tolerance, tolerance text) of the cell's worst number:
+    the first beyond, else the first only ``interval`` admitted, else the first (with an interval: the
+    first that changed, so an unchanged bound does not name the tolerance)."""
     if a == b:
         return None
     na, nb = _NUMBER.findall(a), _NUMBER.findall(b)
     if not na or len(na) != len(nb) or _NUMBER.sub("#", a) != _NUMBER.sub("#", b):
         return False, "text must match"
+    pairs = [(x, y) for x, y in zip(na, nb, strict=True) if interval is None or x != y]
     verdicts = []
-    for x, y in zip(na, nb, strict=True):
+    for x, y in pairs:
         cell_kind = "percent" if x.endswith("%") else kind
-        verdicts.append(_within(float(x.rstrip("%")), float(y.rstrip("%")), cell_kind, frames))
-    worst = next((v for v in verdicts if not v[0]), verdicts[0])
-    return worst
+        cell_interval = interval if cell_kind == "statistic" else None
+        verdicts.append(_within(float(x.rstrip("%")), float(y.rstrip("%")), cell_kind, frames, cell_interval))
+    worst = min(verdicts, key=lambda v: (v.within, not v.by_interval))
+    return worst.within, worst.tolerance
 
 
 def _frames_by_pipeline(table: _Table) -> dict[str, float]:
@@ -154,8 +216,9 @@ def _compare_tables(page: str, a: _Table, b: _Table, label: str) -> list[Differe
         return found
     frames = _frames_by_pipeline(a)
     for key, row_a, row_b in zip(keys_a, a.rows, b.rows, strict=True):
-        for column, ca, cb in zip(a.columns[1:], row_a[1:], row_b[1:], strict=True):
-            verdict = _compare_cells(ca, cb, _kind(a, column, row_a[0]), frames.get(row_a[0], 0.0))
+        for i, (column, ca, cb) in enumerate(zip(a.columns[1:], row_a[1:], row_b[1:], strict=True), start=1):
+            kind = _kind(a, column, row_a[0])
+            verdict = _compare_cells(ca, cb, kind, frames.get(row_a[0], 0.0), _interval(a, row_a, i))
             if verdict is not None:
                 found.append(Difference(page, f"{label} [{key}] {column}", ca, cb, verdict[1], not verdict[0]))
     return found
