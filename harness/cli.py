@@ -7,6 +7,7 @@ traceback and exits with status 2.
 from __future__ import annotations
 
 import importlib
+import os
 import signal
 import sys
 from collections.abc import Callable, Iterator
@@ -274,6 +275,16 @@ def reproduce(
             "tolerances of results/README.md; print each difference; exit 1 when any tolerance is exceeded.",
         ),
     ] = False,
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            "--workers",
+            "-j",
+            min=1,
+            help="Processes for each scenario's navigation runs, as `harness run -j` (default: one per CPU); "
+            "the pages do not depend on it. The sweeps use a local Dask cluster of one worker per CPU.",
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
 ) -> None:
     """Run the canonical scenarios and sweeps and rewrite results/<scenario>.md and
@@ -285,6 +296,7 @@ def reproduce(
 
     known = CANONICAL + CANONICAL_SWEEPS
     names = tuple(only) if only else known
+    jobs = workers or os.cpu_count() or 1
     unknown = [n for n in names if n not in known]
     if unknown:
         raise HarnessError(
@@ -292,12 +304,12 @@ def reproduce(
         )
     if not check:
         with _progress(quiet) as progress:
-            written = run_reproduce(scenarios, results, names, progress)
+            written = run_reproduce(scenarios, results, names, progress, jobs)
         for path in written:
             _out.print(f"wrote [bold]{path}[/]")
         return
     with _progress(quiet) as progress:
-        differences = run_check(scenarios, results, names, progress)
+        differences = run_check(scenarios, results, names, progress, jobs)
     for difference in differences:
         _out.print(difference.line(), highlight=False, markup=False)
     exceeded = sum(d.exceeded for d in differences)

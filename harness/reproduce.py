@@ -72,11 +72,15 @@ CANONICAL_SWEEPS = (
 )
 
 
-def _scenario_pages(scenarios: Path, results: Path, names: Sequence[str], progress: Progress | None) -> list[Path]:
+def _scenario_pages(
+    scenarios: Path, results: Path, names: Sequence[str], progress: Progress | None, workers: int
+) -> list[Path]:
+    """``<name>.md`` and its two plots for each canonical scenario named, its navigation runs on
+    ``workers`` forked processes (the pages do not depend on it)."""
     written = []
     loaded = [load_scenario(scenarios / f"{name}.toml") for name in names]  # all validate before any runs
     for scenario in loaded:
-        result = run_mission(scenario, progress)
+        result = run_mission(scenario, progress, workers)
         errors = run_errors(result)
         path = results / f"{scenario.name}.md"
         command = f"Regenerate with `harness reproduce --only {scenario.name}`.\n\n"
@@ -128,11 +132,13 @@ def reproduce(
     results: Path,
     names: Sequence[str] = CANONICAL + CANONICAL_SWEEPS,
     progress: Progress | None = None,
+    workers: int = 1,
 ) -> list[Path]:
     """Write the reference page of each named canonical scenario and sweep, and the other reference
-    pages too when ``names`` is all of them; return the pages written."""
+    pages too when ``names`` is all of them; return the pages written. A scenario's navigation runs
+    use ``workers`` processes; the sweeps always use one Dask worker per CPU."""
     results.mkdir(parents=True, exist_ok=True)
-    written = _scenario_pages(scenarios, results, [n for n in names if n in CANONICAL], progress)
+    written = _scenario_pages(scenarios, results, [n for n in names if n in CANONICAL], progress, workers)
     written += _sweep_pages(results, [n for n in names if n in CANONICAL_SWEEPS], progress)
     if set(names) == set(CANONICAL + CANONICAL_SWEEPS):
         written += _other_pages(scenarios, results, progress)
@@ -144,12 +150,13 @@ def check(
     results: Path,
     names: Sequence[str] = CANONICAL + CANONICAL_SWEEPS,
     progress: Progress | None = None,
+    workers: int = 1,
 ) -> list[Difference]:
-    """Regenerate the pages :func:`reproduce` would write into a temporary folder and compare each
-    with the committed one in ``results``; every difference, within its tolerance or not."""
+    """Regenerate the pages :func:`reproduce` would write (with ``workers``) into a temporary folder and
+    compare each with the committed one in ``results``; every difference, within its tolerance or not."""
     found: list[Difference] = []
     with tempfile.TemporaryDirectory(prefix="reproduce-check-") as tmp:
-        for page in reproduce(scenarios, Path(tmp), names, progress):
+        for page in reproduce(scenarios, Path(tmp), names, progress, workers):
             name = page.relative_to(tmp).as_posix()
             committed = results / name
             if not committed.is_file():

@@ -37,14 +37,15 @@ def _reproduce(tmp_path: Path, *extra: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_check_passes_on_a_fresh_rerun_and_fails_on_a_changed_number(tmp_path: Path) -> None:
+    """Written with the navigation runs on 2 processes, checked with 1: the page must not depend on it."""
     (tmp_path / "scenarios").mkdir()
     (tmp_path / "scenarios" / "default.toml").write_text(TINY_DEFAULT)
-    written = _reproduce(tmp_path)
+    written = _reproduce(tmp_path, "--workers", "2")
     assert written.returncode == 0, written.stderr
     page = tmp_path / "results" / "default.md"
     assert "Made with Python" in page.read_text() and "scipy" in page.read_text()
 
-    same = _reproduce(tmp_path, "--check")
+    same = _reproduce(tmp_path, "--check", "-j", "1")
     assert same.returncode == 0, same.stdout + same.stderr
     assert "reference pages reproduce: identical" in same.stdout
 
