@@ -18,6 +18,7 @@ from harness.flight.trajectory import Trajectory, TrajectoryPoint
 from harness.fusion.ekf import (
     FilterConfig,
     StreamingFilter,
+    _horizontal_variance,
     _inv,
     navigation_error,
     nees,
@@ -29,7 +30,10 @@ from harness.fusion.strapdown import (
     OMEGA_IE,
     WGS84_A,
     WGS84_E2,
+    X_BA,
+    X_BG,
     X_SIZE,
+    X_VEL,
     imu_increments,
     ned_offset,
     normal_gravity,
@@ -41,6 +45,7 @@ from harness.fusion.strapdown import (
     rpy_from_dcm,
     skew,
 )
+from harness.probability import chi2_quantile
 from harness.sensors.baro import BaroData
 from harness.sensors.camera import rotation_body_to_ned
 from harness.sensors.imu import ImuData, get_grade
@@ -264,12 +269,14 @@ V_REST = np.zeros(3)
 RPY0 = np.array([0.1, -0.05, 2.0])
 
 
-def rest_filter(seconds: float = 2.0, config: FilterConfig | None = None, output_rate_hz: float = 10.0):
+def rest_filter(
+    seconds: float = 2.0, config: FilterConfig | None = None, output_rate_hz: float = 10.0, vision_guard=None
+):
     """A filter at rest (steady readings, so the nominal state stays the truth) from t = 0."""
     f_b, w_b, _ = steady_readings(V_REST, RPY0, H0)
     imu = imu_record(f_b, w_b, n=int(seconds * RATE_HZ) + 1)
     init = TrajectoryPoint(0.0, LAT0, LON0, H0, V_REST.copy(), RPY0.copy(), f_b, w_b)
-    return StreamingFilter(imu, init, config, output_rate_hz)
+    return StreamingFilter(imu, init, config, output_rate_hz, vision_guard=vision_guard)
 
 
 def truth_gnss(t: float, d_ned: tuple[float, float, float] = (0.0, 0.0, 0.0), sigma: float = 1.5, arrival=None):
@@ -828,3 +835,241 @@ def test_increments_integrate_ramps_exactly_and_ignore_samples_past_the_last_epo
         np.testing.assert_allclose(inc_w.dtheta[j], 1e-3 * integral, rtol=1e-12, atol=1e-18)
     single = imu_increments(force, 1)
     assert single.dv.shape == (42, 3) and single.t_s.shape == (43,) and single.period_s == 1.0 / RATE_HZ
+
+
+# --------------------------------------------------------------------------- the filter's bookkeeping, white box
+
+
+def test_horizontal_variance_is_the_white_part_plus_every_error_terms_gain() -> None:
+    """Mean north/east variance: (cov_NN + cov_EE + sum over terms of gain_N^2 + gain_E^2) / 2."""
+    terms = (ErrorTerm("a", 10.0, np.array([1.0, 2.0, 3.0])), ErrorTerm("b", 5.0, np.array([0.5, -1.0, 0.0])))
+    gnss = Measurement(0.0, 0.0, "gnss", np.zeros(3), np.diag([4.0, 9.0, 16.0]), errors=terms)
+    assert _horizontal_variance(gnss) == pytest.approx(0.5 * (4.0 + 9.0 + 1.0 + 4.0 + 0.25 + 1.0), rel=EPS)
+    vision = Measurement(0.0, 0.0, "vision", np.zeros(2), np.array([[2.0, 0.5], [0.5, 3.0]]))
+    assert _horizontal_variance(vision) == pytest.approx(2.5, rel=EPS)
+
+
+def _clip(y: np.ndarray, s: np.ndarray, gate: float) -> np.ndarray:
+    """An innovation clipped to the gate radius under ``s`` (the monitor's rule, written out)."""
+    nis = float(y @ np.linalg.solve(s, y))
+    return y * math.sqrt(gate / nis) if nis > gate else y
+
+
+def test_spoofing_monitor_window_holds_the_last_50_clipped_innovations_and_tests_their_sum() -> None:
+    """Velocity kind, S = HPH^T + R = 0.02 I (HPH^T no larger than R: not settling). Every innovation
+    enters clipped to the 99 % gate radius (11.34, 3 dof); the window keeps the last spoof_window = 50
+    (with their epochs) and its sum; the statistic is |sum|^2_S / 50 once the window is full, 0 before.
+    The horizontal-position kind is left untouched."""
+    flt = rest_filter()
+    hph, r = np.eye(3) * 0.01, np.eye(3) * 0.01
+    s = hph + r
+    gate = chi2_quantile(0.99, 3)
+    ys = np.random.default_rng(3).standard_normal((60, 3)) * 0.1
+    ys[7] = [2.0, 0.0, 0.0]  # NIS 200: clipped to |y| = sqrt(11.34 x 0.02) = 0.476
+    book = flt._book
+    for k, y in enumerate(ys):
+        flt._epoch = k
+        book = flt._monitor(book, 1, y, hph, r)
+        first = max(0, k - 49)
+        total = np.sum([_clip(v, s, gate) for v in ys[first : k + 1]], axis=0)
+        assert [e for e, _ in book.windows[1]] == list(range(first, k + 1))
+        np.testing.assert_allclose(book.sums[1], total, rtol=0.0, atol=1e-12)
+        expected = float(total @ np.linalg.solve(s, total)) / 50 if k >= 49 else 0.0
+        assert book.stats[1] == pytest.approx(expected, rel=1e-12, abs=0.0)
+        assert not book.flagged and book.windows[0] == () and book.stats[0] == 0.0
+
+
+def test_spoofing_monitor_flags_rolls_back_to_the_window_start_and_readmits_under_the_99_gate() -> None:
+    """A steady 0.1 m/s north bias from epoch 5: |50 x 0.1|^2 / 0.02 / 50 = 25 crosses chi2_3(1 - 1e-4)
+    = 21.1 on the 50th innovation (epoch 54), not before. The monitor flags GNSS at that state time (first
+    detection and last flag), empties its windows and asks for a re-run from the window's first epoch (5).
+    While flagged the statistic is ybar^T (HPH^T + R / n)^-1 ybar over a full window (inf before), for
+    both kinds, and GNSS is readmitted once both are under their 99 % gates: here after 50 epochs of
+    small innovations of each kind, the first of them at the flag epoch itself (the monitor works there:
+    only epochs before the flag are a re-run it skips). The flag time and the first detection stay."""
+    flt = rest_filter(3.0)
+    h3, h2 = np.eye(3) * 0.01, np.eye(2) * 0.01
+    book = flt._book
+    for k in range(5, 54):
+        flt._epoch = k
+        book = flt._monitor(book, 1, np.array([0.1, 0.0, 0.0]), h3, h3)
+        assert not book.flagged
+    flt._epoch = 54
+    book = flt._monitor(book, 1, np.array([0.1, 0.0, 0.0]), h3, h3)
+    now = float(flt._inc.t_s[54])
+    assert book.flagged and book.flagged_s == now and book.detected_s == now
+    assert flt._rollback == 5
+    assert book.windows == ((), ()) and book.stats == (0.0, 0.0)
+    assert all(not total.any() for total in book.sums)
+    pos_mean = np.array([0.02, -0.01])
+    for j in range(50):
+        flt._epoch = 54 + j
+        book = flt._monitor(book, 0, pos_mean, h2, h2)
+        if j < 49:
+            assert book.stats[0] == math.inf
+        else:
+            expected = float(pos_mean @ np.linalg.solve(h2 + h2 / 50, pos_mean))
+            assert book.stats[0] == pytest.approx(expected, rel=1e-12)
+        assert book.flagged
+        book = flt._monitor(book, 1, np.array([0.01, 0.0, -0.01]), h3, h3)
+        assert book.flagged == (j < 49), j
+    assert book.flagged_s == now and book.detected_s == now
+    assert book.windows == ((), ()) and book.stats == (0.0, 0.0)
+
+
+def test_spoofing_monitor_sits_out_while_settling_or_while_the_prediction_is_the_less_certain() -> None:
+    """The monitor empties the kind's window (sum 0, statistic 0) while HPH^T's trace exceeds
+    spoof_settle_ratio x R's, and for spoof_settle_s = 20 s after GNSS positions resumed (strictly less:
+    at exactly 20 s it watches again); an empty window is returned as it was. The other kind is kept."""
+    flt = rest_filter()
+    flt._epoch = 0
+    assert float(flt._inc.t_s[0]) == 0.0
+    h3, h2 = np.eye(3) * 0.01, np.eye(2) * 0.01
+    book = flt._monitor(flt._book, 0, np.array([0.05, 0.0]), h2, h2)
+    for _ in range(3):
+        book = flt._monitor(book, 1, np.array([0.05, 0.0, 0.0]), h3, h3)
+    assert len(book.windows[1]) == 3
+    uncertain = flt._monitor(book, 1, np.array([0.05, 0.0, 0.0]), h3 * 1.01, h3)
+    assert uncertain.windows[1] == () and not uncertain.sums[1].any() and uncertain.stats[1] == 0
+    assert uncertain.windows[0] == book.windows[0] and uncertain.sums[0] is book.sums[0]
+    assert flt._monitor(uncertain, 1, np.array([0.05, 0.0, 0.0]), h3 * 2.0, h3) is uncertain
+    settling = flt._monitor(book._replace(gnss_returned_s=-19.5), 1, np.array([0.05, 0.0, 0.0]), h3, h3)
+    assert settling.windows[1] == () and settling.stats[1] == 0
+    settled = flt._monitor(book._replace(gnss_returned_s=-20.0), 1, np.array([0.05, 0.0, 0.0]), h3, h3)
+    assert len(settled.windows[1]) == 4
+
+
+def test_a_vision_fix_calibrates_while_gnss_is_in_use_and_no_less_accurate_else_it_navigates() -> None:
+    """GNSS at the truth (1.5 m: mean horizontal variance 2.25 m^2) every 0.2 s; a vision fix 3 m north
+    inside its gate with a 5 m sigma and one error term: "calibrating" (the navigation states stay as
+    without it, the error state moves); with vision_with_gnss = "navigate" it is "accepted" and moves the
+    position; a fix finer than GNSS (0.5 m) navigates too; so does the 5 m fix once GNSS was last accepted
+    more than gnss_in_use_s (1 s) before it."""
+
+    def run(config: FilterConfig, sigma: float, gnss_until_s: float, with_fix: bool = True):
+        flt = rest_filter(1.6, config)
+        for k in range(1, 8):
+            if 0.2 * k <= gnss_until_s:
+                flt.add(truth_gnss(0.2 * k))
+        if with_fix:
+            fix = truth_vision(1.3, (3.0, 0.0), sigma)
+            term = ErrorTerm("vision.matcher.a", 10.0, np.array([sigma, 0.0]) * 0.5)
+            flt.add(replace(fix, cov=fix.cov * 0.75, errors=(term,)))
+        flt.advance_to(1.5)
+        return flt, [u for u in flt.solution().updates if u.kind == "vision"]
+
+    plain, _ = run(FilterConfig(), 5.0, 1.4, with_fix=False)
+    calibrating, rec = run(FilterConfig(), 5.0, 1.4)
+    assert [u.reason for u in rec] == ["calibrating"] and rec[0].accepted
+    np.testing.assert_allclose(calibrating._x[:X_SIZE], plain._x[:X_SIZE], rtol=0.0, atol=1e-12)
+    assert calibrating._x[X_SIZE] != 0.0
+    for config, sigma, until in (
+        (FilterConfig(vision_with_gnss="navigate"), 5.0, 1.4),
+        (FilterConfig(), 0.5, 1.4),
+        (FilterConfig(), 5.0, 0.2),
+    ):
+        flt, rec = run(config, sigma, until)
+        assert [u.reason for u in rec] == ["accepted"], (config.vision_with_gnss, sigma, until)
+        assert position_error(flt)[0] > 0.01  # pulled north (estimate minus truth)
+
+
+def test_the_vision_guard_sees_each_reacquisition_before_it_is_applied_and_can_refuse_it() -> None:
+    """A chain of three consistent fixes 60 m north re-acquires on the third. The guard is asked then,
+    with the state time, the position before and the one the update would give (about 60 m north:
+    the horizontal variances are inflated by the squared innovation) and the horizontal covariance.
+    Refused, the fix is logged "estimate separated", nothing changes and the chain is kept, so the next
+    consistent fix asks again; allowed, it is "reacquired" and the chain ends."""
+    asked = []
+
+    def guard(t_s: float, before: tuple[float, float], after: tuple[float, float], cov: np.ndarray) -> bool:
+        asked.append((t_s, before, after, cov.copy()))
+        return len(asked) > 1
+
+    flt = rest_filter(config=FilterConfig(vision_reacquire_count=3), vision_guard=guard)
+    for i in range(4):
+        flt.add(truth_vision(0.1 * (i + 1), (60.0, 0.0)))
+    flt.advance_to(0.45)
+    recs = flt.solution().updates
+    assert [r.reason for r in recs] == ["gated", "gated", "estimate separated", "reacquired"]
+    assert [r.accepted for r in recs] == [False, False, False, True]
+    assert len(asked) == 2 and asked[0][0] == pytest.approx(0.3, abs=0.011)
+    t0, before, after, cov = asked[0]
+    assert before == pytest.approx((LAT0, LON0), abs=1e-12)  # at rest, the fixes before were gated
+    moved = ned_offset(before[0], before[1], H0, after[0], after[1], H0)
+    assert 55.0 < moved[0] < 60.5 and abs(moved[1]) < 1.0
+    assert cov.shape == (2, 2) and 0.0 < cov[0, 0] < 10.0  # before the inflation by y^2 (3600 m^2)
+    assert position_error(flt)[0] > 50.0 and flt._book.vision_chain == ()
+
+
+def test_gnss_bookkeeping_marks_when_positions_resume_and_whether_rejections_began_in_use() -> None:
+    """Positions at the truth from 0.2 s: the first is where GNSS resumed (none for more than
+    gnss_in_use_s = 1 s before); later ones leave that mark. A 100 m jump while in use: 4 rejections,
+    the 5th resets (gate_reset_count) without moving the mark, since the rejections began in use. After a
+    1.4 s gap a 200 m jump: its reset does move the mark. A third jump right after: the count restarted
+    at the reset, so again 4 rejections and a reset. The last position applied and its mean horizontal
+    variance (1.5 m: 2.25 m^2) are kept; each record carries its measurement's ``extra``."""
+    flt = rest_filter(6.2)
+    plan = [(0.2 * k, 0.0) for k in range(1, 6)] + [(1.0 + 0.2 * k, 100.0) for k in range(1, 6)]
+    plan += [(3.2 + 0.2 * k, 200.0) for k in range(1, 6)] + [(4.2 + 0.2 * k, 400.0) for k in range(1, 6)]
+    marks = {}
+    for t, north in plan:
+        flt.add(replace(truth_gnss(t, (north, 0.0, 0.0)), extra={"t": t}))
+    for t_stop in (1.1, 2.1, 4.3, 5.3):
+        flt.advance_to(t_stop)
+        book = flt._book
+        marks[t_stop] = (book.gnss_returned_s, book.gnss_accepted_s, book.gnss_jumped, book.gnss_variance_m2)
+    reasons = [u.reason for u in flt.solution().updates]
+    assert reasons == ["accepted"] * 5 + (["gated"] * 4 + ["reset"]) * 3
+    assert [u.extra for u in flt.solution().updates] == [{"t": t} for t, _ in plan]
+    near = pytest.approx
+    assert marks[1.1][:2] == (near(0.2, abs=0.011), near(1.0, abs=0.011)) and marks[1.1][3] == 2.25
+    assert marks[2.1][:3] == (near(0.2, abs=0.011), near(2.0, abs=0.011), True)
+    assert marks[4.3][:3] == (near(4.2, abs=0.011), near(4.2, abs=0.011), False)
+    assert marks[5.3][:3] == (near(4.2, abs=0.011), near(5.2, abs=0.011), True)
+
+
+def test_two_error_terms_each_predict_the_innovation_through_their_own_state() -> None:
+    """A GNSS fix naming two keys adds two states (columns 15 and 16 of H hold their gains); a later
+    velocity-free position fix naming both is predicted with gain_a x_a + gain_b x_b, so its NIS is the
+    Kalman one of that innovation."""
+    ga, gb = np.array([0.8, -0.3, 1.2]), np.array([-0.5, 0.9, 0.2])
+    terms = (ErrorTerm("a", 60.0, ga), ErrorTerm("b", 30.0, gb))
+    m1 = Measurement(0.2, 0.2, "gnss", truth_gnss(0.2, (2.0, 1.0, -1.0)).value, np.eye(3), errors=terms)
+    m2 = Measurement(0.26, 0.26, "gnss", truth_gnss(0.26, (1.0, -2.0, 0.5)).value, np.eye(3), errors=terms)
+    twin, flt = rest_filter(), rest_filter()
+    twin.add(m1)
+    twin.advance_to(0.26)  # the state m2 is applied to
+    x, p = twin._x.copy(), twin._p.copy()
+    assert p.shape == (17, 17) and abs(x[X_SIZE]) > 0.01 and abs(x[X_SIZE + 1]) > 0.01
+    flt.add(m1)
+    flt.add(m2)
+    flt.advance_to(0.26)
+    h = np.zeros((3, 17))
+    h[:, 0:3], h[:, 15], h[:, 16] = np.eye(3), ga, gb
+    y = ned_offset(x[0], x[1], x[2], *m2.value) - ga * x[X_SIZE] - gb * x[X_SIZE + 1]
+    _, _, nis = kalman(p, h, m2.cov, y)
+    assert flt.solution().updates[1].nis == pytest.approx(nis, rel=1e-9)
+
+
+def test_the_estimate_removes_the_bias_estimates_and_reports_the_larger_horizontal_sigma() -> None:
+    """estimate(): f and w are the last integrated epoch's mean readings minus the bias estimates; the
+    horizontal sigma is the square root of the larger eigenvalue of the north/east covariance (here
+    made 9 and 25 m^2 with a correlation, so neither diagonal term is it). The default output rate is
+    10 Hz: 11 outputs over a 1 s record."""
+    f_b, w_b, _ = steady_readings(V_REST, RPY0, H0)
+    imu = imu_record(f_b, w_b, n=int(1.0 * RATE_HZ) + 1)
+    init = TrajectoryPoint(0.0, LAT0, LON0, H0, V_REST.copy(), RPY0.copy(), f_b, w_b)
+    ba, bg = np.array([0.01, -0.02, 0.03]), np.array([1e-4, -2e-4, 3e-4])
+    flt = StreamingFilter(imu, init, init_bias=(ba, bg))
+    flt.advance_to(0.5)
+    flt._p[0:2, 0:2] = [[9.0, 6.0], [6.0, 25.0]]
+    est = flt.estimate()
+    j = flt._epoch - 1
+    np.testing.assert_allclose(est.pose.f_body_mps2, flt._inc.dv[j] / flt._period - flt._x[X_BA], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(est.pose.w_body_rps, flt._inc.dtheta[j] / flt._period - flt._x[X_BG], rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(flt._x[X_BA], ba)  # at rest with no aiding, the bias estimates stay
+    np.testing.assert_array_equal(flt._x[X_BG], bg)
+    np.testing.assert_array_equal(est.pose.v_ned_mps, flt._x[X_VEL])
+    assert est.horizontal_sigma_m == pytest.approx(math.sqrt(17.0 + math.sqrt(64.0 + 36.0)), rel=1e-12)
+    flt.advance_to(1.0)
+    assert len(flt.solution()) == 11
