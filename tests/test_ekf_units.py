@@ -624,6 +624,12 @@ def test_perturbed_init_navigation_error_and_nees() -> None:
     err = navigation_error(sol, truth)
     np.testing.assert_allclose(err[0, 0:3], d[0:3], rtol=0, atol=1e-5)
     np.testing.assert_allclose(err[0, 3:6], 0.0, atol=1e-15)
+    assert err.shape == (len(sol), 9)
+    moving = Trajectory(
+        truth.t_s, truth.lat_rad, truth.lon_rad, truth.alt_m, np.tile([1.0, -2.0, 0.5], (2, 1)),
+        truth.rpy_rad, truth.f_body_mps2, truth.w_body_rps,
+    )  # fmt: skip
+    np.testing.assert_allclose(navigation_error(sol, moving)[0, 3:6], [1.0, -2.0, 0.5], rtol=0, atol=1e-15)
     np.testing.assert_allclose(err[0, 6:9], d[6:9], rtol=0, atol=1e-6)  # small-angle read-back: |d|^2 ~ 3e-4
     p0 = np.diag(config.initial_sigmas() ** 2)
     for block, sl in (("position", slice(0, 3)), ("velocity", slice(3, 6)), ("navigation", slice(0, 9))):
@@ -1072,4 +1078,50 @@ def test_the_estimate_removes_the_bias_estimates_and_reports_the_larger_horizont
     np.testing.assert_array_equal(est.pose.v_ned_mps, flt._x[X_VEL])
     assert est.horizontal_sigma_m == pytest.approx(math.sqrt(17.0 + math.sqrt(64.0 + 36.0)), rel=1e-12)
     flt.advance_to(1.0)
-    assert len(flt.solution()) == 11
+    sol = flt.solution()
+    assert len(sol) == 11
+    np.testing.assert_array_equal(sol.accel_bias_mps2[-1], ba)
+    np.testing.assert_array_equal(sol.gyro_bias_rps[-1], bg)
+
+
+def test_an_update_adds_its_correction_to_the_biases_and_error_states_and_predicts_with_minus_gain_x() -> None:
+    """From non-zero bias estimates and an error state set by a first fix, a second update moves each by
+    its share of K y (it does not replace them), and velocity and barometer readings naming an error
+    term are predicted as the state plus gain x (so the innovation is the reading minus both): the
+    logged NIS is the Kalman one of that innovation, for each kind."""
+    ba, bg = np.array([0.01, -0.02, 0.03]), np.array([1e-4, -2e-4, 3e-4])
+    f_b, w_b, _ = steady_readings(V_REST, RPY0, H0)
+    init = TrajectoryPoint(0.0, LAT0, LON0, H0, V_REST.copy(), RPY0.copy(), f_b, w_b)
+    term = ErrorTerm("shared", 60.0, np.array([0.6, -0.4, 0.9]))
+    first = Measurement(0.1, 0.1, "gnss", truth_gnss(0.1, (2.0, 1.0, -1.0)).value, np.eye(3), errors=(term,))
+    cases = [
+        (Measurement(0.2, 0.2, "gnss_vel", np.array([0.3, -0.2, 0.1]), np.eye(3) * 0.01, errors=(term,)), 3),
+        (
+            Measurement(
+                0.2, 0.2, "baro", np.array([H0 + 1.5]), np.eye(1) * 0.25, errors=(replace(term, gain=np.ones(1)),)
+            ),
+            1,
+        ),
+    ]
+    for second, dim in cases:
+        flts = []
+        for extra in ((), (second,)):
+            flt = StreamingFilter(imu_record(f_b, w_b, n=81), init, init_bias=(ba, bg))
+            for m in (first, *extra):
+                flt.add(m)
+            flt.advance_to(0.2)
+            flts.append(flt)
+        before, after = flts
+        x, p = before._x, before._p
+        h = np.zeros((dim, p.shape[0]))
+        if second.kind == "gnss_vel":
+            h[:, 3:6], y = np.eye(3), second.value - x[X_VEL] - term.gain * x[X_SIZE]
+        else:
+            h[0, 2], y = -1.0, second.value - x[2] - x[X_SIZE]
+        h[:, 15] = second.errors[0].gain
+        dx, _, nis = kalman(p, h, second.cov, y)
+        assert after.solution().updates[1].nis == pytest.approx(nis, rel=1e-9)
+        assert x[X_SIZE] != 0.0 and not np.array_equal(x[X_BA], np.zeros(3))
+        np.testing.assert_allclose(after._x[X_BA], x[X_BA] + dx[9:12], rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(after._x[X_BG], x[X_BG] + dx[12:15], rtol=1e-9, atol=1e-18)
+        assert after._x[X_SIZE] == pytest.approx(x[X_SIZE] + dx[15], rel=1e-9)
