@@ -932,9 +932,9 @@ def test_spoofing_monitor_sits_out_while_settling_or_while_the_prediction_is_the
     assert float(flt._inc.t_s[0]) == 0.0
     h3, h2 = np.eye(3) * 0.01, np.eye(2) * 0.01
     book = flt._monitor(flt._book, 0, np.array([0.05, 0.0]), h2, h2)
-    for _ in range(3):
+    for _ in range(50):
         book = flt._monitor(book, 1, np.array([0.05, 0.0, 0.0]), h3, h3)
-    assert len(book.windows[1]) == 3
+    assert len(book.windows[1]) == 50 and book.stats[1] > 0.0  # full: a statistic to reset
     uncertain = flt._monitor(book, 1, np.array([0.05, 0.0, 0.0]), h3 * 1.01, h3)
     assert uncertain.windows[1] == () and not uncertain.sums[1].any() and uncertain.stats[1] == 0
     assert uncertain.windows[0] == book.windows[0] and uncertain.sums[0] is book.sums[0]
@@ -942,7 +942,7 @@ def test_spoofing_monitor_sits_out_while_settling_or_while_the_prediction_is_the
     settling = flt._monitor(book._replace(gnss_returned_s=-19.5), 1, np.array([0.05, 0.0, 0.0]), h3, h3)
     assert settling.windows[1] == () and settling.stats[1] == 0
     settled = flt._monitor(book._replace(gnss_returned_s=-20.0), 1, np.array([0.05, 0.0, 0.0]), h3, h3)
-    assert len(settled.windows[1]) == 4
+    assert len(settled.windows[1]) == 50 and settled.stats[1] > 0.0
 
 
 def test_a_vision_fix_calibrates_while_gnss_is_in_use_and_no_less_accurate_else_it_navigates() -> None:
