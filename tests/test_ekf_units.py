@@ -1125,3 +1125,24 @@ def test_an_update_adds_its_correction_to_the_biases_and_error_states_and_predic
         np.testing.assert_allclose(after._x[X_BA], x[X_BA] + dx[9:12], rtol=1e-9, atol=1e-15)
         np.testing.assert_allclose(after._x[X_BG], x[X_BG] + dx[12:15], rtol=1e-9, atol=1e-18)
         assert after._x[X_SIZE] == pytest.approx(x[X_SIZE] + dx[15], rel=1e-9)
+
+
+def test_flagged_gnss_is_readmitted_only_under_the_99_gate_not_the_flagging_limit() -> None:
+    """Hysteresis: once flagged, a full window whose statistic lies between the 99 % gate (chi2_3:
+    11.34) and the flagging limit (chi2_3(1 - 1e-4): 21.1) keeps GNSS out. Velocity innovations of mean
+    0.391 m/s north give 0.391^2 / (0.01 + 0.01 / 50) = 15.0; the position kind's are tiny."""
+    flt = rest_filter(3.0)
+    h3, h2 = np.eye(3) * 0.01, np.eye(2) * 0.01
+    book = flt._book
+    for k in range(50):
+        flt._epoch = k
+        book = flt._monitor(book, 1, np.array([0.1, 0.0, 0.0]), h3, h3)
+    assert book.flagged
+    mean = np.array([0.391, 0.0, 0.0])
+    for j in range(50):
+        flt._epoch = 49 + j
+        book = flt._monitor(book, 0, np.array([0.001, 0.0]), h2, h2)
+        book = flt._monitor(book, 1, mean, h3, h3)
+    assert book.flagged
+    assert book.stats[1] == pytest.approx(0.391**2 / 0.0102, rel=1e-12)
+    assert chi2_quantile(0.99, 3) < book.stats[1] < chi2_quantile(1.0 - 1e-4, 3)
