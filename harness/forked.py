@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import queue
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -34,6 +35,16 @@ def _child(index: int) -> Any:
     return _TASKS[index](report)
 
 
+def _as_worker() -> None:
+    """Run first in each forked worker: the default SIGTERM action (the pool ends its workers with
+    SIGTERM) and Ctrl-C ignored (the parent handles it and ends the pool). A worker must not inherit
+    the command line's SIGTERM handler, which raises KeyboardInterrupt: an idle worker then printed a
+    traceback when the pool ended, and one whose signal arrived just before it blocked on the task
+    queue's lock never ended, so the parent waited for it forever (seen in CI, session 15)."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def can_fork() -> bool:
     """Whether worker processes can be forked here (POSIX; not on Windows)."""
     return sys.platform != "win32" and "fork" in multiprocessing.get_all_start_methods()
@@ -52,7 +63,7 @@ def run_tasks(tasks: Sequence[Task[T]], workers: int, progress: Report | None = 
     context = multiprocessing.get_context("fork")
     _TASKS, _QUEUE = tasks, (context.Queue() if progress is not None else None)
     try:
-        with context.Pool(min(workers, len(tasks))) as pool:
+        with context.Pool(min(workers, len(tasks)), initializer=_as_worker) as pool:
             pending = [pool.apply_async(_child, (i,)) for i in range(len(tasks))]
             while not all(p.ready() for p in pending):
                 _drain(_QUEUE, progress, timeout_s=0.2)

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -52,3 +55,41 @@ def test_a_failing_task_raises_in_the_parent() -> None:
 def test_worker_count_must_be_positive() -> None:
     with pytest.raises(ValueError, match="workers must be >= 1"):
         run_tasks([_task(0)], 0)
+
+
+def _signal_handlers(_: Report | None) -> tuple[object, object]:
+    return signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def test_workers_take_the_default_sigterm_and_ignore_ctrl_c_whatever_the_parent_installed() -> None:
+    """The pool ends its workers with SIGTERM; the command line's handler must not reach them."""
+    before = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        handlers = run_tasks([_signal_handlers, _signal_handlers], 2)
+    finally:
+        signal.signal(signal.SIGTERM, before)
+    assert handlers == [(signal.SIG_DFL, signal.SIG_IGN)] * 2
+
+
+ENDING = """
+import signal
+from harness.forked import run_tasks
+def interrupt(signum, frame):
+    raise KeyboardInterrupt
+signal.signal(signal.SIGTERM, interrupt)  # as harness.cli.main does
+for _ in range(20):
+    assert run_tasks([lambda report, k=k: k for k in range(4)], 2) == [0, 1, 2, 3]
+print("done")
+"""
+
+
+def test_a_pool_under_the_cli_sigterm_handler_ends_cleanly_every_time() -> None:
+    """Idle workers ended by the pool: with the handler inherited, they printed a KeyboardInterrupt
+    traceback, and now and then one never ended and the parent waited for ever."""
+    proc = subprocess.run([sys.executable, "-c", ENDING], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.strip() == "done", proc.stderr
+    assert "Traceback" not in proc.stderr
