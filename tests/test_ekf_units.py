@@ -34,6 +34,7 @@ from harness.fusion.strapdown import (
     X_BG,
     X_SIZE,
     X_VEL,
+    EpochTerms,
     imu_increments,
     ned_offset,
     normal_gravity,
@@ -562,11 +563,12 @@ def test_a_late_fix_is_replayed_at_its_capture_epoch_naive_mode_applies_it_on_ar
 
 def test_a_fix_older_than_the_replay_window_is_stale() -> None:
     flt = rest_filter(config=FilterConfig(replay_window_s=0.2))
-    flt.add(truth_gnss(0.1, arrival=0.5))
+    flt.add(replace(truth_gnss(0.1, arrival=0.5), extra={"frame": 7}))
     flt.add(truth_gnss(0.35, arrival=0.5))
     flt.advance_to(0.6)
     stale, ok = flt.solution().updates
     assert (stale.reason, stale.accepted, stale.kind, stale.dof) == ("stale", False, "gnss", 3)
+    assert (stale.t_capture_s, stale.t_arrival_s, stale.extra) == (0.1, 0.5, {"frame": 7})
     assert math.isnan(stale.nis) and math.isnan(stale.t_apply_s)
     assert ok.reason == "accepted" and ok.t_apply_s == pytest.approx(0.36, abs=1e-12)
 
@@ -630,6 +632,8 @@ def test_perturbed_init_navigation_error_and_nees() -> None:
         truth.rpy_rad, truth.f_body_mps2, truth.w_body_rps,
     )  # fmt: skip
     np.testing.assert_allclose(navigation_error(sol, moving)[0, 3:6], [1.0, -2.0, 0.5], rtol=0, atol=1e-15)
+    flying = replace(sol, v_ned_mps=np.tile([0.25, 0.5, -1.0], (len(sol), 1)))
+    np.testing.assert_allclose(navigation_error(flying, moving)[0, 3:6], [0.75, -2.5, 1.5], rtol=0, atol=1e-15)
     np.testing.assert_allclose(err[0, 6:9], d[6:9], rtol=0, atol=1e-6)  # small-angle read-back: |d|^2 ~ 3e-4
     p0 = np.diag(config.initial_sigmas() ** 2)
     for block, sl in (("position", slice(0, 3)), ("velocity", slice(3, 6)), ("navigation", slice(0, 9))):
@@ -744,7 +748,7 @@ def test_run_filter_is_the_streaming_filter_run_to_the_end() -> None:
     init = TrajectoryPoint(0.0, LAT0, LON0, H0, V_REST, RPY0, f_b, w_b)
     bias = (np.array([0.01, -0.02, 0.03]), np.array([1e-4, 2e-4, -3e-4]))
     fixes = [truth_gnss(0.3, (1.0, 0.0, 0.0)), truth_vision(0.2, (0.0, 2.0))]
-    config = FilterConfig(gate_reset_count=2)
+    config = FilterConfig(gate_reset_count=2, nav_rate_hz=25.0)  # not the defaults: run_filter must pass it on
     sol = run_filter(imu, fixes, init, config, 5.0, init_bias=bias)
     flt = StreamingFilter(imu, init, config, 5.0, init_bias=bias)
     assert flt.config is config
@@ -892,8 +896,9 @@ def test_spoofing_monitor_flags_rolls_back_to_the_window_start_and_readmits_unde
     While flagged the statistic is ybar^T (HPH^T + R / n)^-1 ybar over a full window (inf before), for
     both kinds, and GNSS is readmitted once both are under their 99 % gates: here after 50 epochs of
     small innovations of each kind, the first of them at the flag epoch itself (the monitor works there:
-    only epochs before the flag are a re-run it skips). The flag time and the first detection stay."""
-    flt = rest_filter(3.0)
+    only epochs before the flag are a re-run it skips). The flag time and the first detection stay; a
+    second flag, 50 biased epochs after the readmission, moves the flag time, not the first detection."""
+    flt = rest_filter(4.0)
     h3, h2 = np.eye(3) * 0.01, np.eye(2) * 0.01
     book = flt._book
     for k in range(5, 54):
@@ -921,6 +926,11 @@ def test_spoofing_monitor_flags_rolls_back_to_the_window_start_and_readmits_unde
         assert book.flagged == (j < 49), j
     assert book.flagged_s == now and book.detected_s == now
     assert book.windows == ((), ()) and book.stats == (0.0, 0.0)
+    for k in range(104, 154):
+        flt._epoch = k
+        book = flt._monitor(book, 1, np.array([0.1, 0.0, 0.0]), h3, h3)
+        assert book.flagged == (k == 153), k
+    assert book.flagged_s == float(flt._inc.t_s[153]) and book.detected_s == now
 
 
 def test_spoofing_monitor_sits_out_while_settling_or_while_the_prediction_is_the_less_certain() -> None:
@@ -1077,6 +1087,13 @@ def test_the_estimate_removes_the_bias_estimates_and_reports_the_larger_horizont
     np.testing.assert_array_equal(flt._x[X_BG], bg)
     np.testing.assert_array_equal(est.pose.v_ned_mps, flt._x[X_VEL])
     assert est.horizontal_sigma_m == pytest.approx(math.sqrt(17.0 + math.sqrt(64.0 + 36.0)), rel=1e-12)
+    flt._p[0:2, 0:2] = np.diag([0.09, 0.04])
+    assert flt.estimate().horizontal_sigma_m == pytest.approx(0.3, rel=1e-12)  # sub-metre as well
+    moving = manoeuvring_filter(5.0)  # readings that change every epoch: the last integrated one's are used
+    moving.advance_to(5.5)
+    j = moving._epoch - 1
+    f_moving = moving._inc.dv[j] / moving._period - moving._x[X_BA]
+    np.testing.assert_allclose(moving.estimate().pose.f_body_mps2, f_moving, rtol=0, atol=1e-12)
     flt.advance_to(1.0)
     sol = flt.solution()
     assert len(sol) == 11
@@ -1146,3 +1163,92 @@ def test_flagged_gnss_is_readmitted_only_under_the_99_gate_not_the_flagging_limi
     assert book.flagged
     assert book.stats[1] == pytest.approx(0.391**2 / 0.0102, rel=1e-12)
     assert chi2_quantile(0.99, 3) < book.stats[1] < chi2_quantile(1.0 - 1e-4, 3)
+
+
+def test_the_transition_is_the_documented_error_dynamics_term_by_term() -> None:
+    """F T of the module doc written out here, from epoch terms with every component non-zero and
+    distinct (rates far above the Earth's, so a swapped or sign-flipped Coriolis or transport-rate term
+    shows; at flight speeds those terms are ~1e-7 of Phi, below what the numeric Jacobian of
+    tests/test_jacobians.py can see). Phi is then I + F T + (F T)^2 / 2. Tolerance: a few ulps."""
+    flt = rest_filter(0.2)
+    t = flt._period
+    c_nb = Rotation.from_euler("xyz", [0.3, -0.2, 1.1]).as_matrix()
+    f_n, w_ie, w_en = np.array([1.1, -0.7, -9.6]), np.array([2e-3, 0.0, -3e-3]), np.array([4e-4, -6e-4, 9e-4])
+    r_m, r_n, lat, g = 6.35e6, 6.38e6, -0.4, 9.79
+    phi = flt._transition(EpochTerms(c_nb, tuple(f_n), tuple(w_ie), tuple(w_en), r_m, r_n, lat, g)).copy()
+    f = np.zeros((15, 15))
+    f[0:3, 3:6] = np.eye(3)  # dp' = dv
+    f[3:6, 6:9] = -skew(f_n)
+    f[3:6, 9:12] = -c_nb
+    f[3:6, 3:6] = -skew(2.0 * w_ie + w_en)
+    f[5, 2] = 2.0 * g / math.sqrt(r_m * r_n)
+    f[6:9, 6:9] = -skew(w_ie + w_en)
+    f[6:9, 12:15] = -c_nb
+    d_wen_dv = np.array([[0.0, 1.0 / r_n, 0.0], [-1.0 / r_m, 0.0, 0.0], [0.0, -math.tan(lat) / r_n, 0.0]])
+    f[6:9, 3:6] = -d_wen_dv  # w_en = (v_E / r_n, -v_N / r_m, -v_E tan(lat) / r_n)
+    np.testing.assert_allclose(flt._f[:15, :15], f * t, rtol=4 * EPS, atol=0.0)
+    ft = flt._f
+    np.testing.assert_allclose(phi, np.eye(ft.shape[0]) + ft + ft @ ft / 2.0, rtol=8 * EPS, atol=1e-300)
+
+
+def manoeuvring_filter(t0_s: float, config: FilterConfig | None = None, seconds: float = 1.0) -> StreamingFilter:
+    """A filter from t0_s (not 0) on an IMU record whose readings change every sample (0.3 m/s^2 and
+    0.02 rad/s sinusoids on the steady ones), so each epoch's increments differ from the others'."""
+    f_b, w_b, _ = steady_readings(np.array([30.0, -10.0, 0.0]), RPY0, H0)
+    n = int(seconds * RATE_HZ) + 1
+    phase = 2.0 * math.pi * np.arange(n)[:, None] / RATE_HZ * np.array([1.3, 0.7, 2.1])
+    imu = imu_record(f_b, w_b, n)
+    imu = replace(
+        imu,
+        t_s=imu.t_s + t0_s,
+        f_body_mps2=imu.f_body_mps2 + 0.3 * np.sin(phase),
+        w_body_rps=imu.w_body_rps + 0.02 * np.cos(phase),
+    )
+    init = TrajectoryPoint(t0_s, LAT0, LON0, H0, np.array([30.0, -10.0, 0.0]), RPY0.copy(), f_b, w_b)
+    return StreamingFilter(imu, init, config, 10.0)
+
+
+def moving_gnss(t0_s: float, after_s: float, d_ned: tuple[float, float, float], arrival_s: float | None = None):
+    """A GNSS fix ``after_s`` into :func:`manoeuvring_filter`'s flight, ``d_ned`` (m) from where the
+    steady flight is then (the sinusoids move it by millimetres)."""
+    lat, lon, h = offset_geodetic(LAT0, LON0, H0, np.array([30.0, -10.0, 0.0]) * after_s + np.array(d_ned))
+    arrival = t0_s + (after_s if arrival_s is None else arrival_s)
+    return Measurement(t0_s + after_s, arrival, "gnss", np.array([lat, lon, h]), np.diag([1.5**2, 1.5**2, 3.0**2]))
+
+
+def test_late_fixes_whose_replays_overlap_leave_the_state_of_fixes_on_time() -> None:
+    """Fix A (captured t0 + 0.2 s) arrives at t0 + 0.6 s, fix B (t0 + 0.4 s) at t0 + 0.8 s: B's replay
+    starts from an epoch that A's replay re-ran and stored. With readings that change every epoch and
+    t0 = 5 s, the end state is the on-time one (the same epochs propagated in the same order; 1e-12 is
+    round-off in the replayed corrections), and each fix is logged with its capture, arrival and apply
+    times."""
+    t0 = 5.0
+    fixes = [(0.2, 0.6, (3.0, -1.0, 0.0)), (0.4, 0.8, (-2.0, 2.5, 1.0))]
+    on_time, replayed = manoeuvring_filter(t0), manoeuvring_filter(t0)
+    for capture, arrival, d in fixes:
+        on_time.add(moving_gnss(t0, capture, d))
+        replayed.add(moving_gnss(t0, capture, d, arrival))
+    for flt in (on_time, replayed):
+        flt.advance_to(t0 + 0.9)
+    np.testing.assert_allclose(replayed._x, on_time._x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(replayed._p, on_time._p, rtol=1e-10, atol=1e-20)
+    assert all(u.accepted for u in replayed.solution().updates)
+    logged = [(u.t_capture_s - t0, u.t_arrival_s - t0, u.t_apply_s - t0) for u in replayed.solution().updates]
+    np.testing.assert_allclose(logged, [(c, a, c) for c, a, _ in fixes], rtol=0, atol=1e-9)
+
+
+def test_naive_mode_applies_every_fix_arrived_by_an_epoch_there_as_if_captured_then() -> None:
+    """Two fixes stamped t0 + 0.2 s (the same capture time) that arrive together at t0 + 0.6 s and hold
+    the position of t0 + 0.6 s: the naive filter applies both at t0 + 0.6 s with no prediction over the
+    delay, which is what a replaying filter does with the same two fixes captured at t0 + 0.6 s."""
+    t0 = 5.0
+    naive, current = manoeuvring_filter(t0, FilterConfig(latency_mode="naive")), manoeuvring_filter(t0)
+    for d in ((3.0, -1.0, 0.0), (2.0, -1.5, 0.5)):
+        naive.add(replace(moving_gnss(t0, 0.6, d), t_capture_s=t0 + 0.2))  # the position of t0 + 0.6 s
+        current.add(moving_gnss(t0, 0.6, d))
+    for flt in (naive, current):
+        flt.advance_to(t0 + 0.9)
+    np.testing.assert_allclose(naive._x, current._x, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(naive._p, current._p, rtol=1e-10, atol=1e-20)
+    assert all(u.accepted for u in naive.solution().updates)
+    assert [u.t_apply_s - t0 for u in naive.solution().updates] == pytest.approx([0.6, 0.6], abs=1e-9)

@@ -191,3 +191,39 @@ def test_scintillation_window_is_on_inside_its_half_open_span_everywhere() -> No
     for bad in ((5.0, 5.0, 0.5, 0.5), (0.0, 1.0, 1.01, 0.5), (0.0, 1.0, -0.01, 0.5), (0.0, 1.0, 0.5, 0.0)):
         with pytest.raises(ValueError, match="need end_s > start_s, 0 <= s4 <= 1, tau0_s > 0"):
             ScintillationWindow(*bad)
+
+
+def _pierce_point_by_ray(lat: float, lon: float, az: float, el: float, height_m: float) -> tuple[float, float, float]:
+    """An independent reference: the line of sight as a 3-D ray from a receiver on a sphere of radius
+    6371 km, cut with the sphere 350 km higher; latitude and longitude of the cut, and the angle
+    between the ray and the shell's vertical there (the zenith angle chi)."""
+    r_earth = 6371e3
+    up = np.array([math.cos(lat) * math.cos(lon), math.cos(lat) * math.sin(lon), math.sin(lat)])
+    east = np.array([-math.sin(lon), math.cos(lon), 0.0])
+    north = np.cross(up, east)
+    ray = math.cos(el) * (math.sin(az) * east + math.cos(az) * north) + math.sin(el) * up
+    start = r_earth * up
+    b = float(start @ ray)  # |start + s ray| = r_earth + height_m, the root with s > 0
+    s = -b + math.sqrt(b * b - (r_earth**2 - (r_earth + height_m) ** 2))
+    point = start + s * ray
+    vertical = point / np.linalg.norm(point)
+    return math.asin(vertical[2]), math.atan2(vertical[1], vertical[0]), math.acos(float(vertical @ ray))
+
+
+@pytest.mark.parametrize("lat_deg", [-23.2, 0.0, 51.5])
+def test_pierce_points_equal_the_ray_through_the_shell(lat_deg: float) -> None:
+    """Every azimuth quadrant, low to high elevation, north and south of the equator: the thin-shell
+    formulas against the 3-D ray (1e-9 rad is 6 mm on the shell, far below any use of it)."""
+    lat, lon = math.radians(lat_deg), math.radians(-45.9)
+    az = np.radians([0.0, 35.0, 100.0, 180.0, 215.0, 300.0])
+    el = np.radians([10.0, 25.0, 45.0, 60.0, 15.0, 80.0])
+    for height_m in (350e3, 450e3):
+        got = pierce_points(lat, lon, az, el, height_m)
+        want = np.array([_pierce_point_by_ray(lat, lon, a, e, height_m) for a, e in zip(az, el, strict=True)])
+        np.testing.assert_allclose(np.column_stack(got), want, rtol=0.0, atol=1e-9)
+
+
+def test_bubble_field_is_active_only_while_its_envelope_is_above_zero() -> None:
+    field = BubbleField()
+    hours = np.array([20.4, 20.5, 20.51, 22.0, 25.49, 25.5, 26.0, 12.0])
+    assert field.active(np.zeros(hours.size), hours).tolist() == [False, False, True, True, True, False, False, False]
