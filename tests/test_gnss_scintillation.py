@@ -18,8 +18,11 @@ from harness.sensors.gnss.scintillation import (
     combine_s4,
     csm_field,
     dll_sigma_m,
+    dll_var_chips2,
     pierce_points,
+    pll_phase_var_rad2,
     pll_sigma_rad,
+    pll_thermal_var_rad2,
     rice_k,
     slant_s4,
     track_lock,
@@ -73,6 +76,9 @@ def test_csm_deep_fade_probability_matches_rice() -> None:
 
 def test_csm_without_scintillation_is_exactly_one() -> None:
     assert np.array_equal(csm_field(0.0, 0.5, 1000, generator(0, "x")), np.ones(1000))
+    untouched = generator(0, "x")
+    csm_field(np.zeros(1000), 0.5, 1000, untouched)  # no scintillation anywhere: no random numbers drawn
+    assert untouched.standard_normal() == generator(0, "x").standard_normal()
     s4 = np.r_[np.zeros(500), np.full(500, 0.5)]
     z = csm_field(s4, 0.5, 1000, generator(0, "x"))
     assert np.array_equal(z[:500], np.ones(500)) and np.std(np.abs(z[500:])) > 0.1
@@ -227,3 +233,37 @@ def test_bubble_field_is_active_only_while_its_envelope_is_above_zero() -> None:
     field = BubbleField()
     hours = np.array([20.4, 20.5, 20.51, 22.0, 25.49, 25.5, 26.0, 12.0])
     assert field.active(np.zeros(hours.size), hours).tolist() == [False, False, True, True, True, False, False, False]
+
+
+def test_conker_jitter_terms_are_the_closed_forms() -> None:
+    """At S4 = 0.5 and 35 dB-Hz (c = 10^3.5 Hz), with the receiver's loops (PLL: Bn 10 Hz, 10 ms, 3rd
+    order; DLL: Bn 1 Hz, 20 ms, 0.5-chip spacing), Conker et al. (2003) eqs. written out:
+    PLL thermal Bn (1 + 1 / (2 eta c (1 - 2 S4^2))) / (c (1 - S4^2)); DLL Bn d (1 + 1 / (eta c
+    (1 - 2 S4^2))) / (2 c (1 - S4^2)) chips^2; phase pi T / (k fn^(p-1) sin((2k + 1 - p) pi / (2k))),
+    T = 0.01 S4^2 rad^2/Hz, fn = Bn / (2 pi r_k) with Kaplan's r_1, r_2, r_3 = 0.25, 0.53, 0.7845."""
+    c, s4 = 10.0**3.5, 0.5
+    one, two = 1.0 - s4**2, 1.0 - 2.0 * s4**2
+    assert float(pll_thermal_var_rad2(35.0, s4)) == pytest.approx(
+        10.0 * (1 + 1 / (0.02 * c * two)) / (c * one), rel=1e-12
+    )
+    assert float(dll_var_chips2(35.0, s4)) == pytest.approx(0.5 * (1 + 1 / (0.02 * c * two)) / (2 * c * one), rel=1e-12)
+    for k, r_k, p in ((3, 0.7845, 2.5), (2, 0.53, 2.5), (1, 0.25, 1.5)):
+        fn = 10.0 / (2.0 * math.pi * r_k)
+        phase = math.pi * 0.01 * s4**2 / (k * fn ** (p - 1.0) * math.sin((2 * k + 1 - p) * math.pi / (2 * k)))
+        assert float(pll_phase_var_rad2(s4, order=k, p=p)) == pytest.approx(phase, rel=1e-12)
+    total = pll_thermal_var_rad2(35.0, s4) + pll_phase_var_rad2(s4)
+    assert float(pll_sigma_rad(35.0, s4)) == pytest.approx(math.sqrt(float(total)), rel=1e-12)
+    assert float(dll_sigma_m(35.0, s4)) == pytest.approx(math.sqrt(float(dll_var_chips2(35.0, s4))) * CHIP_LENGTH_M)
+
+
+@pytest.mark.parametrize(("order", "p"), [(3, 1.0), (3, 6.0), (2, 4.0), (1, 2.0)])
+def test_phase_variance_needs_a_slope_inside_one_to_twice_the_loop_order(order: int, p: float) -> None:
+    with pytest.raises(ValueError, match=f"p={p} must lie in \\(1, {2 * order}\\) for a loop of order {order}"):
+        pll_phase_var_rad2(0.3, order=order, p=p)
+    inside = (1.0 + 2.0 * order) / 2.0
+    assert np.isfinite(pll_phase_var_rad2(0.3, order=order, p=inside))
+
+
+def test_stacked_screens_cap_at_one() -> None:
+    assert combine_s4([[0.9], [0.9]]).tolist() == [1.0]  # sqrt(1.81^2 - 1) = 1.51 uncapped
+    assert combine_s4([[0.3], [0.0]]).tolist() == pytest.approx([0.3], rel=1e-12)
