@@ -267,3 +267,40 @@ def test_phase_variance_needs_a_slope_inside_one_to_twice_the_loop_order(order: 
 def test_stacked_screens_cap_at_one() -> None:
     assert combine_s4([[0.9], [0.9]]).tolist() == [1.0]  # sqrt(1.81^2 - 1) = 1.51 uncapped
     assert combine_s4([[0.3], [0.0]]).tolist() == pytest.approx([0.3], rel=1e-12)
+
+
+def test_bubble_bands_have_their_width_at_half_maximum_and_repeat_every_spacing() -> None:
+    """At the overhead time a band's core sits on the reference meridian: half the peak S4 at half the
+    width east or west of it (the FWHM), the peak again one spacing away, and nothing half-way."""
+    field = BubbleField()
+    shell = (6371e3 + 350e3) * math.cos(field.ref_lat_rad)
+    east_m = np.array([0.0, 75e3, -75e3, 800e3, 400e3])
+    lon = field.ref_lon_rad + east_m / shell
+    s4 = field.vertical_s4(np.zeros(1), np.array([22.0]), np.full((1, 5), field.ref_lat_rad), lon[None, :])[0]
+    assert s4.tolist() == pytest.approx([0.9, 0.45, 0.45, 0.9, 0.0], abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"onset_h": 21.0},  # onset_h < peak_start_h
+        {"peak_end_h": 25.5},  # peak_end_h < end_h
+        {"end_h": 44.6},  # end_h <= onset_h + 24
+        {"overhead_h": 20.4},
+        {"overhead_h": 25.6},
+        {"peak_s4": 1.01},
+        {"peak_s4": -0.01},
+        {"width_m": 0.0},
+        {"spacing_m": 0.0},
+        {"tau0_s": 0.0},
+    ],
+)
+def test_bubble_field_rejects_inconsistent_settings(bad: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match="bubble"):
+        BubbleField(**bad)
+
+
+def test_bubble_field_accepts_its_limits() -> None:
+    """Equal peak start and end, an end 24 h after onset, overhead at onset or end, S4 of 0 and 1."""
+    BubbleField(peak_start_h=22.0, peak_end_h=22.0, end_h=44.5, overhead_h=20.5, peak_s4=1.0)
+    BubbleField(overhead_h=25.5, peak_s4=0.0)
