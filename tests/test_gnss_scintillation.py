@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
-from scipy import stats
+from scipy import signal, stats
 
 from harness.rng import generator
 from harness.sensors.gnss import BubbleField, ReceiverConfig, simulate_receiver
@@ -14,6 +15,7 @@ from harness.sensors.gnss.scintillation import (
     CHIP_LENGTH_M,
     CSM_RATE_HZ,
     ScintillationWindow,
+    _run_length,
     butterworth_cutoff_hz,
     combine_s4,
     csm_field,
@@ -23,6 +25,7 @@ from harness.sensors.gnss.scintillation import (
     pll_phase_var_rad2,
     pll_sigma_rad,
     pll_thermal_var_rad2,
+    reacquisition_time_s,
     rice_k,
     slant_s4,
     track_lock,
@@ -35,33 +38,50 @@ RECORDS = 10  # independent one-hour records per (S4, tau0) case
 CASES = [(s4, tau0) for s4 in (0.3, 0.6, 0.9) for tau0 in (0.3, 1.0)]
 
 
-@pytest.fixture(scope="module", params=CASES, ids=[f"s4={s}-tau0={t}" for s, t in CASES])
-def records(request: pytest.FixtureRequest) -> tuple[float, float, list[np.ndarray]]:
-    s4, tau0 = request.param
-    fields = [csm_field(s4, tau0, HOUR_SAMPLES, generator(k, f"test.csm.{s4}.{tau0}")) for k in range(RECORDS)]
-    return s4, tau0, fields
-
-
-def test_csm_measured_s4_within_5_percent(records: tuple[float, float, list[np.ndarray]]) -> None:
-    s4, _, fields = records
-    for z in fields:
+@pytest.mark.parametrize(("s4", "tau0"), CASES, ids=[f"s4={s}-tau0={t}" for s, t in CASES])
+def test_csm_field_has_its_s4_unit_power_and_1_over_e_correlation_at_tau0(s4: float, tau0: float) -> None:
+    """Ten independent one-hour records per case (made here, not in a fixture, so that mutation
+    testing maps the test to the field's code): each record's measured S4 within 5 % of the asked one;
+    the mean power over the records within 0.02 of 1 (one hour holds too few fades at S4 = 0.9,
+    tau0 = 1 s: sd 2 %); each record's autocorrelation at tau0 within 0.03 of 1/e."""
+    lag = round(tau0 * CSM_RATE_HZ)
+    powers = []
+    for k in range(RECORDS):
+        z = csm_field(s4, tau0, HOUR_SAMPLES, generator(k, f"test.csm.{s4}.{tau0}"))
         intensity = np.abs(z) ** 2
         assert intensity.std() / intensity.mean() == pytest.approx(s4, rel=0.05)
-
-
-def test_csm_mean_power_is_one_within_2_percent(records: tuple[float, float, list[np.ndarray]]) -> None:
-    """The mean over the records (one hour holds too few fades at S4 = 0.9, tau0 = 1 s: sd 2 %)."""
-    _, _, fields = records
-    assert np.mean([np.mean(np.abs(z) ** 2) for z in fields]) == pytest.approx(1.0, abs=0.02)
-
-
-def test_csm_field_autocorrelation_at_tau0_is_1_over_e(records: tuple[float, float, list[np.ndarray]]) -> None:
-    _, tau0, fields = records
-    lag = round(tau0 * CSM_RATE_HZ)
-    for z in fields:
+        powers.append(intensity.mean())
         xi = z - z.mean()
         rho = np.real(np.vdot(xi[:-lag], xi[lag:])) / np.real(np.vdot(xi, xi))
         assert rho == pytest.approx(math.exp(-1.0), abs=0.03)
+    assert np.mean(powers) == pytest.approx(1.0, abs=0.02)
+
+
+def _unit_field_written_out(n: int, tau0_s: float, rng: np.random.Generator) -> np.ndarray:
+    """The module doc's recipe, step by step: circular white noise at 8 sub-samples per 50 Hz output
+    sample, a 2nd-order Butterworth low-pass at beta / (sqrt(2) pi tau0) (cutoff given as a fraction
+    of Nyquist), 10 tau0 of run-in dropped, the sub-samples averaged, and the result divided by the
+    filter-and-average chain's noise gain (the sum of its squared impulse response, taken over
+    40 tau0, where it has decayed below 1e-30)."""
+    fs = 50.0 * 8
+    b, a = signal.butter(2, 1.23964643681047 / (math.sqrt(2.0) * math.pi * tau0_s) / (fs / 2.0))
+    warm = math.ceil(10.0 * tau0_s * fs)
+    white = rng.standard_normal(2 * (warm + 8 * n)).view(np.complex128) / math.sqrt(2.0)
+    averaged = signal.lfilter(b, a, white)[warm:].reshape(n, 8).mean(axis=1)
+    impulse = np.zeros(math.ceil(40.0 * tau0_s * fs))
+    impulse[0] = 1.0
+    response = np.convolve(signal.lfilter(b, a, impulse), np.full(8, 1.0 / 8.0))
+    return averaged / math.sqrt(np.sum(response**2))
+
+
+@pytest.mark.parametrize("tau0", [0.3, 1.0])
+def test_csm_field_is_the_documented_recipe_sample_by_sample(tau0: float) -> None:
+    """Same generator, same draws: the field equals the recipe written out above to 1e-9 (the gain's
+    longer sum adds < 1e-12; the rest is round-off), scaled by the Rice split for S4 = 0.6."""
+    s4 = 0.6
+    scatter = 1.0 / (1.0 + float(rice_k(s4)))
+    want = math.sqrt(1.0 - scatter) + math.sqrt(scatter) * _unit_field_written_out(400, tau0, generator(3, "recipe"))
+    np.testing.assert_allclose(csm_field(s4, tau0, 400, generator(3, "recipe")), want, rtol=0.0, atol=1e-9)
 
 
 def test_csm_deep_fade_probability_matches_rice() -> None:
@@ -303,4 +323,93 @@ def test_bubble_field_rejects_inconsistent_settings(bad: dict[str, float]) -> No
 def test_bubble_field_accepts_its_limits() -> None:
     """Equal peak start and end, an end 24 h after onset, overhead at onset or end, S4 of 0 and 1."""
     BubbleField(peak_start_h=22.0, peak_end_h=22.0, end_h=44.5, overhead_h=20.5, peak_s4=1.0)
-    BubbleField(overhead_h=25.5, peak_s4=0.0)
+    BubbleField(overhead_h=25.5, peak_s4=0.0, width_m=0.5, spacing_m=0.5)  # any positive size
+
+
+def test_jitter_at_loss_of_lock_is_inf_without_numpy_warnings() -> None:
+    """S4 at and past 1/sqrt(2) divides by zero or a negative: the result is inf, silently."""
+    s4 = np.array([0.5, 1.0 / math.sqrt(2.0), 0.8, 1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pll, dll = pll_thermal_var_rad2(35.0, s4), dll_var_chips2(35.0, s4)
+    assert np.isfinite(pll[0]) and np.isfinite(dll[0]) and np.all(np.isinf(pll[1:])) and np.all(np.isinf(dll[1:]))
+
+
+def test_jitter_sigmas_pass_every_loop_setting_on() -> None:
+    """Non-default loops: each sigma is the square root of its variances with the same settings."""
+    bn, eta, t1 = 15.0, 0.02, 0.03
+    pll = pll_thermal_var_rad2(38.0, 0.4, bn, eta) + pll_phase_var_rad2(0.4, bn, t_at_s4_1_rad2_hz=t1)
+    assert float(pll_sigma_rad(38.0, 0.4, bn, eta, t1)) == pytest.approx(math.sqrt(float(pll)), rel=1e-12)
+    dll = dll_var_chips2(38.0, 0.4, 2.0, 0.01, 0.25)
+    assert float(dll_sigma_m(38.0, 0.4, 2.0, 0.01, 0.25)) == pytest.approx(
+        math.sqrt(float(dll)) * CHIP_LENGTH_M, rel=1e-12
+    )
+    assert float(dll) != pytest.approx(float(dll_var_chips2(38.0, 0.4, 2.0, 0.01)), rel=0.1)  # spacing matters
+
+
+def test_bubble_night_wraps_past_midnight_and_its_drift_is_the_integrated_speed() -> None:
+    """00:30 is 4 h after the 20:30 onset, 1.5 h into the 2.5 h fall (envelope 0.4), whether written
+    0.5 or 24.5. The drift over the night is the integral of a speed falling linearly from 150 to
+    60 m/s over the 5 h: (150 + 60) / 2 x 18000 s = 1890 km, frozen after the end."""
+    field = BubbleField()
+    assert field.envelope([0.5, 24.5]).tolist() == pytest.approx([0.4, 0.4], abs=1e-12)
+    assert field.drift_m([25.5, 26.0, 2.0]).tolist() == pytest.approx([1.89e6] * 3, rel=1e-12)
+
+
+def test_bubble_s4_scales_with_the_envelope_and_is_periodic_in_longitude() -> None:
+    """At 20:45 (envelope 0.5) the band core, where the drift has carried it by then, has half the
+    peak S4; a pierce point one full turn of longitude away sees the same S4."""
+    field = BubbleField()
+    shell = (6371e3 + 350e3) * math.cos(field.ref_lat_rad)
+    core = field.ref_lon_rad + float(field.drift_m(20.75) - field.drift_m(field.overhead_h)) / shell
+    lat = np.full((1, 3), field.ref_lat_rad)
+    lon = np.array([[core, core + 2.0 * math.pi, core + 0.3 + 2.0 * math.pi]])
+    s4 = field.vertical_s4(np.zeros(1), np.array([20.75]), lat, lon)[0]
+    assert s4[0] == pytest.approx(0.45, abs=1e-9) and s4[1] == pytest.approx(0.45, abs=1e-9)
+    assert s4[2] == pytest.approx(
+        float(field.vertical_s4(np.zeros(1), np.array([20.75]), lat, lon - 2 * math.pi)[0, 2])
+    )
+
+
+def test_reacquisition_delays_are_clipped_to_one_to_five_seconds() -> None:
+    """Log-normal, median 2 s, ln-sigma 0.35: P(> 5 s) = P(z > ln 2.5 / 0.35 = 2.62) = 0.44 % and
+    P(< 1 s) = P(z < -1.98) = 2.4 %, so of 10000 draws about 44 sit at exactly 5 s and 239 at 1 s
+    (bounds: 4 binomial sigmas)."""
+    rng = generator(0, "reacq")
+    delays = np.array([reacquisition_time_s(rng) for _ in range(10_000)])
+    assert delays.min() == 1.0 and delays.max() == 5.0
+    assert 44 - 4 * 6.6 < np.count_nonzero(delays == 5.0) < 44 + 4 * 6.6
+    assert 239 - 4 * 15.3 < np.count_nonzero(delays == 1.0) < 239 + 4 * 15.3
+    assert np.median(delays) == pytest.approx(2.0, abs=0.05)
+
+
+def test_run_length_counts_the_trues_ending_at_each_sample() -> None:
+    x = np.array([True, True, False, True, True, True, False, False, True])
+    assert _run_length(x).tolist() == [1, 2, 0, 1, 2, 3, 0, 0, 1]
+
+
+def test_lock_starts_lost_on_a_first_hard_loss_and_comes_back_after_exactly_the_drawn_delay() -> None:
+    """A generator whose first delay is clipped to 1 s (50 steps at 50 Hz): lost at the hard loss and
+    for exactly 50 good samples after it, locked again on the 51st."""
+    dt = 1.0 / CSM_RATE_HZ
+    seed = next(s for s in range(1000) if reacquisition_time_s(generator(s, "r")) == 1.0)
+    hard = np.zeros(300, dtype=bool)
+    hard[0] = True
+    locked = track_lock(hard, np.zeros(300, dtype=bool), dt, generator(seed, "r"))
+    assert np.flatnonzero(~locked).tolist() == list(range(51))
+    hard = np.roll(hard, 1)  # the first loss at the second sample: locked at the first
+    locked = track_lock(hard, np.zeros(300, dtype=bool), dt, generator(seed, "r"))
+    assert np.flatnonzero(~locked).tolist() == list(range(1, 52))
+
+
+def test_lock_never_returns_while_short_fades_keep_interrupting_the_good_signal() -> None:
+    """After a hard loss, C/N0 dips too short to lose lock (2 samples every 40) never leave the 1 s of
+    good signal a reacquisition needs (at least 50 samples): lost to the end."""
+    dt = 1.0 / CSM_RATE_HZ
+    hard = np.zeros(1000, dtype=bool)
+    hard[100] = True
+    low = np.zeros(1000, dtype=bool)
+    low[120::40] = True
+    low[121::40] = True
+    locked = track_lock(hard, low, dt, generator(0, "r"))
+    assert locked[:100].all() and not locked[100:].any()
