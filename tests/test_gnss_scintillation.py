@@ -95,7 +95,8 @@ def test_csm_deep_fade_probability_matches_rice() -> None:
 
 
 def test_csm_without_scintillation_is_exactly_one() -> None:
-    assert np.array_equal(csm_field(0.0, 0.5, 1000, generator(0, "x")), np.ones(1000))
+    quiet = csm_field(0.0, 0.5, 1000, generator(0, "x"))
+    assert quiet.dtype == np.complex128 and np.array_equal(quiet, np.ones(1000))
     untouched = generator(0, "x")
     csm_field(np.zeros(1000), 0.5, 1000, untouched)  # no scintillation anywhere: no random numbers drawn
     assert untouched.standard_normal() == generator(0, "x").standard_normal()
@@ -105,7 +106,9 @@ def test_csm_without_scintillation_is_exactly_one() -> None:
 
 
 def test_rice_k_and_cutoff() -> None:
-    assert rice_k([0.0, 1.0, 1.5]).tolist() == [math.inf, 0.0, 0.0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # S4 = 0 divides by zero on the way to K = inf: silently
+        assert rice_k([0.0, 1.0, 1.5]).tolist() == [math.inf, 0.0, 0.0]
     k = rice_k(np.array([0.2, 0.5, 0.9]))
     assert np.sqrt((1 + 2 * k) / (1 + k) ** 2) == pytest.approx([0.2, 0.5, 0.9])  # Rice S4 from K
     assert butterworth_cutoff_hz(1.0) == pytest.approx(1.23964643681047 / (math.sqrt(2) * math.pi))
