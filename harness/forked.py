@@ -40,7 +40,7 @@ def _as_worker() -> None:
     SIGTERM) and Ctrl-C ignored (the parent handles it and ends the pool). A worker must not inherit
     the command line's SIGTERM handler, which raises KeyboardInterrupt: an idle worker then printed a
     traceback when the pool ended, and one whose signal arrived just before it blocked on the task
-    queue's lock never ended, so the parent waited for it forever (seen in CI, session 15)."""
+    queue's lock never ended, so the parent waited for it forever (session 14's CI timeout)."""
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 

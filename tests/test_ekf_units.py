@@ -1191,10 +1191,13 @@ def test_the_transition_is_the_documented_error_dynamics_term_by_term() -> None:
     np.testing.assert_allclose(phi, np.eye(ft.shape[0]) + ft + ft @ ft / 2.0, rtol=8 * EPS, atol=1e-300)
 
 
+V_MANOEUVRE = np.array([30.0, -10.0, 0.0])  # NED, m/s: the steady part of manoeuvring_filter's flight
+
+
 def manoeuvring_filter(t0_s: float, config: FilterConfig | None = None, seconds: float = 1.0) -> StreamingFilter:
     """A filter from t0_s (not 0) on an IMU record whose readings change every sample (0.3 m/s^2 and
     0.02 rad/s sinusoids on the steady ones), so each epoch's increments differ from the others'."""
-    f_b, w_b, _ = steady_readings(np.array([30.0, -10.0, 0.0]), RPY0, H0)
+    f_b, w_b, _ = steady_readings(V_MANOEUVRE, RPY0, H0)
     n = int(seconds * RATE_HZ) + 1
     phase = 2.0 * math.pi * np.arange(n)[:, None] / RATE_HZ * np.array([1.3, 0.7, 2.1])
     imu = imu_record(f_b, w_b, n)
@@ -1204,16 +1207,15 @@ def manoeuvring_filter(t0_s: float, config: FilterConfig | None = None, seconds:
         f_body_mps2=imu.f_body_mps2 + 0.3 * np.sin(phase),
         w_body_rps=imu.w_body_rps + 0.02 * np.cos(phase),
     )
-    init = TrajectoryPoint(t0_s, LAT0, LON0, H0, np.array([30.0, -10.0, 0.0]), RPY0.copy(), f_b, w_b)
+    init = TrajectoryPoint(t0_s, LAT0, LON0, H0, V_MANOEUVRE.copy(), RPY0.copy(), f_b, w_b)
     return StreamingFilter(imu, init, config, 10.0)
 
 
 def moving_gnss(t0_s: float, after_s: float, d_ned: tuple[float, float, float], arrival_s: float | None = None):
     """A GNSS fix ``after_s`` into :func:`manoeuvring_filter`'s flight, ``d_ned`` (m) from where the
     steady flight is then (the sinusoids move it by millimetres)."""
-    lat, lon, h = offset_geodetic(LAT0, LON0, H0, np.array([30.0, -10.0, 0.0]) * after_s + np.array(d_ned))
-    arrival = t0_s + (after_s if arrival_s is None else arrival_s)
-    return Measurement(t0_s + after_s, arrival, "gnss", np.array([lat, lon, h]), np.diag([1.5**2, 1.5**2, 3.0**2]))
+    d = tuple(V_MANOEUVRE * after_s + np.array(d_ned))
+    return truth_gnss(t0_s + after_s, d, arrival=t0_s + (after_s if arrival_s is None else arrival_s))
 
 
 def test_late_fixes_whose_replays_overlap_leave_the_state_of_fixes_on_time() -> None:
