@@ -23,6 +23,9 @@ from harness.flight.log_replay import FlightLogError, log_imu_samples, log_traje
 from harness.forked import Report, Task, run_tasks
 from harness.geo.frames import EnuFrame
 from harness.geo.source import TilePair, open_tiles, registration_sigma_m
+from harness.hw.dpr import DprCore, partial_bitstream_bytes
+from harness.hw.synth import SynthError, estimated_clock_ns
+from harness.hw.timing import ARCHITECTURES, Architecture
 from harness.navigation import NavRun, Sensors, frame_windows, run_reference, run_vision, simulate_sensors
 from harness.rng import generator
 from harness.scenario import Scenario
@@ -30,7 +33,7 @@ from harness.sensors.camera import CameraFrame, CameraModel, CameraRenderer
 from harness.sensors.imu import ImuData, recorded_imu
 from harness.vision.avl import AvlConfig, AvlPipeline, MatchingGrid
 from harness.vision.edges import EdgeDetector, make_detector
-from harness.vision.edges.rtl import architecture_of, streamed_detector
+from harness.vision.edges.rtl import DPR_DETECTOR, architecture_of, streamed_detector
 from harness.vision.matching import MatchConfig, Matcher
 from harness.vision.svr import SvrModel, load_model
 
@@ -84,8 +87,9 @@ class PipelineSpec:
     name: str
     detector: EdgeDetector
     matcher: Matcher
-    latency_s: float
+    latency_s: float  # the classifier's seconds per frame (a DPR core: its slowest candidate's)
     timing: str
+    dpr: DprCore | None = None  # the rtl-dpr pipeline's reconfigurable core
 
 
 @dataclass
@@ -319,6 +323,7 @@ def _run_mission(scenario: Scenario, progress: Progress | None, workers: int) ->
                         spec.timing,
                         with_gnss.solution,
                         stage_progress(report, f"vision {spec.name}"),
+                        dpr=spec.dpr,
                     )
                 return run, own.seconds
 
@@ -360,20 +365,57 @@ def scenario_model(scenario: Scenario) -> SvrModel:
     return load_model(scenario.resolve(path)) if path is not None else load_model()
 
 
+def _clock_ns(scenario: Scenario, arch: Architecture, dpr: bool) -> tuple[float, str]:
+    """The clock period an architecture flies at (ns; ``timing.clock_ns``, else ``timing.clock``:
+    the paper's, with or without DPR, or our estimate), and a note saying which when it is ours."""
+    timing = scenario.timing
+    clock = timing.clock_ns.get(arch.id)
+    if clock is not None:
+        return clock, ""
+    if timing.clock == "estimate":
+        try:
+            clock = estimated_clock_ns(arch.id, timing.routing_factor)
+        except SynthError as exc:
+            raise ScenarioError(f"{scenario.source_path}: timing.clock = 'estimate': {exc}") from None
+        return clock, f" (estimate: cells-only path x {timing.routing_factor:g})"
+    return (ROM_CLOCK_NS if arch.paper_clock_ns is None else arch.clock_ns(dpr)), ""
+
+
 def _latency(scenario: Scenario, detector: str, camera: CameraModel) -> tuple[float, str]:
     """Seconds from a frame's capture to its fix reaching the filter, and how that was derived."""
     arch = architecture_of(detector)
     timing = scenario.timing
     if arch is None:
         return timing.software_latency_s, "software (fixed)"
-    clock = timing.clock_ns.get(arch.id)
-    if clock is None:
-        clock = ROM_CLOCK_NS if arch.paper_clock_ns is None else arch.clock_ns(timing.dpr)
+    clock, source = _clock_ns(scenario, arch, timing.dpr)
     dpr = timing.dpr and arch.paper_dpr_run_time_us is not None
     windows, n_sv = frame_windows(camera), len(scenario_model(scenario).dual_coef)
     seconds = arch.frame_latency_s(n_sv, windows, clock_ns=clock, dpr=dpr)
-    how = f"RTL {arch.id}: {arch.cycles_per_window(n_sv)} cycles x {clock:g} ns x {windows} windows"
+    how = f"RTL {arch.id}: {arch.cycles_per_window(n_sv)} cycles x {clock:g} ns{source} x {windows} windows"
     return seconds, how + (" + DPR" if dpr else "")
+
+
+def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
+    """The ``rtl-dpr`` core of the scenario's ``[dpr]`` section, and its timing model in words."""
+    cfg = scenario.dpr
+    windows, n_sv = frame_windows(camera), len(scenario_model(scenario).dual_coef)
+    latency: dict[str, float] = {}
+    power: dict[str, float] = {}
+    load: dict[str, float] = {}
+    words = []
+    for name in cfg.candidates:
+        arch = ARCHITECTURES[name]
+        clock, source = _clock_ns(scenario, arch, dpr=True)
+        latency[name] = arch.frame_latency_s(n_sv, windows, clock_ns=clock)
+        power[name] = float(arch.paper_power_dpr_mw or 0.0) * 1e-3
+        load[name] = partial_bitstream_bytes(name, cfg.bitstream) / cfg.configuration_bytes_per_s
+        words.append(f"{name} {arch.cycles_per_window(n_sv)} x {clock:g} ns{source}")
+    how = (
+        f"DPR {' / '.join(cfg.candidates)} ({', '.join(words)} x {windows} windows): budget "
+        f"{cfg.latency_budget_s:g} s, {cfg.latency_budget_denied_s:g} s without GNSS"
+    )
+    policy = "queue" if scenario.timing.busy_core == "queue" else "drop"
+    return DprCore(latency, power, load, cfg.latency_budget_s, cfg.latency_budget_denied_s, policy), how
 
 
 def _pipelines(scenario: Scenario, camera: CameraModel) -> list[PipelineSpec]:
@@ -387,7 +429,11 @@ def _pipelines(scenario: Scenario, camera: CameraModel) -> list[PipelineSpec]:
             detector = streamed_detector(name, every, model) if streaming else make_detector(name, model)
         except HarnessError as exc:
             raise ScenarioError(f"{scenario.source_path}: pipelines.compare: {exc}") from None
-        latency, timing = _latency(scenario, name, camera)
         label = (item if "/" in item else f"{name}/{matcher}") + (f" [stream 1/{every}]" if streaming else "")
-        out.append(PipelineSpec(label, detector, matcher, latency, timing))
+        if name == DPR_DETECTOR:
+            core, timing = _dpr_core(scenario, camera)
+            out.append(PipelineSpec(label, detector, matcher, max(core.latency_s.values()), timing, core))
+        else:
+            latency, timing = _latency(scenario, name, camera)
+            out.append(PipelineSpec(label, detector, matcher, latency, timing))
     return out

@@ -33,6 +33,7 @@ from harness.fusion.ekf import (
 )
 from harness.geo.frames import EnuFrame
 from harness.geo.source import registration_sigma_m
+from harness.hw.dpr import DprCore, DprSchedule
 from harness.rng import generator
 from harness.scenario import Scenario
 from harness.sensors.baro import BaroData, simulate_baro
@@ -155,6 +156,7 @@ class NavRun:
     vision_wall_s: float  # wall time the vision pipeline itself took over the whole flight
     decisions: list[FixDecision] = field(default_factory=list)  # one per fix, in frame order
     grid_gsd_m: float = float("nan")  # pixel size of the matching grid (vision runs)
+    dpr: DprSchedule | None = None  # a DPR core's schedule: the region's architecture per frame
 
 
 def filter_config(scenario: Scenario) -> FilterConfig:
@@ -282,6 +284,8 @@ def run_vision(
     timing: str,
     vision_free: NavSolution,
     progress: Callable[[int, int], None] | None = None,
+    *,
+    dpr: DprCore | None = None,
 ) -> NavRun:
     """INS + GNSS + visual fixes from ``pipeline``, closed loop through the filter's own estimate.
 
@@ -291,7 +295,8 @@ def run_vision(
 
     The pipeline runs on one core that takes ``latency_s`` per frame (``timing.busy_core``): a frame
     captured while it is busy is dropped ("core busy"), or waits its turn (its fix is that much older
-    when it reaches the filter), or, with "unlimited", every frame is processed at once."""
+    when it reaches the filter), or, with "unlimited", every frame is processed at once. A DPR core's
+    ``dpr`` schedule gives the arrivals instead (:mod:`harness.hw.dpr`)."""
     config = filter_config(scenario)
     gnss = sensors.gnss_measurements()
     registration = registration_sigma_m(scenario.map, pipeline.tile)
@@ -316,7 +321,11 @@ def run_vision(
     grid_gsd = pipeline.tile.gsd_m * pipeline.map_edges.decimation
     exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
     every = scenario.output.rerun_every
-    arrivals = core_schedule(np.array([f.t_s for f in frames]), latency_s, scenario.timing.busy_core)
+    capture_s = np.array([f.t_s for f in frames])
+    schedule = dpr.schedule(capture_s, gnss_s) if dpr is not None else None
+    arrivals = (
+        schedule.arrival_s if schedule is not None else core_schedule(capture_s, latency_s, scenario.timing.busy_core)
+    )
     for i, frame in enumerate(frames):
         if frame.t_s > flt.end_s:
             break
@@ -375,7 +384,7 @@ def run_vision(
             reason = "" if record.reason == "accepted" else f"{what} (NIS {record.nis:.3g})"
             pending[index] = replace(pending[index], stage="filter", used=used, reason=reason)
     decisions = [pending[f.index] for f in fixes]
-    return NavRun(name, solution, fixes, latency_s, timing, wall, decisions, grid_gsd)
+    return NavRun(name, solution, fixes, latency_s, timing, wall, decisions, grid_gsd, schedule)
 
 
 _FILTER_REASONS = {"estimate separated": "update would leave the vision-free bound"}

@@ -455,7 +455,15 @@ class TimingConfig(_Strict):
 
     software_latency_s: float = Field(0.05, ge=0.0, le=30.0, description="latency of a software fix, s")
     clock_ns: dict[str, float] = Field(
-        {}, description="clock period per architecture (N1, N3, N9, ROM), ns; default: the paper's (ROM: 10 ns)"
+        {}, description="clock period per architecture (N1, N3, N9, ROM), ns; default: set by 'clock'"
+    )
+    clock: Literal["paper", "estimate"] = Field(
+        "paper",
+        description="clock periods not given in clock_ns: 'paper' (the paper's; ROM: 10 ns), or 'estimate' (ours: "
+        "Yosys sta's cells-only critical path of the synthesised netlist x routing_factor; needs Yosys)",
+    )
+    routing_factor: float = Field(
+        2.0, ge=1.0, le=10.0, description="clock = estimate: the critical path's cell delay is multiplied by this"
     )
     dpr: bool = Field(False, description="add the paper's DPR run time and use its clock periods with DPR")
     rtl_stream_every: int = Field(
@@ -480,6 +488,38 @@ class TimingConfig(_Strict):
                 raise ValueError(f"unknown architecture {arch!r}; allowed: N1, N3, N9, ROM")
             if not 0.1 <= period <= 1e6:
                 raise ValueError(f"clock period of {arch} must lie within 0.1..1e6 ns, got {period}")
+        return value
+
+
+class DprConfig(_Strict):
+    """The ``rtl-dpr`` pipeline: one reconfigurable region holding N1, N3 or N9, chosen per frame (the
+    paper's Sel_NeuronMode): the lowest-power candidate whose latency fits the frame's budget, else the
+    fastest. Candidates fly at the paper's clock periods with DPR (or ``timing.clock_ns`` / ``clock``),
+    with its power figures with DPR. The region is one core: a frame captured while it is busy is
+    dropped, or waits with ``timing.busy_core = "queue"``."""
+
+    candidates: list[Literal["N1", "N3", "N9"]] = Field(
+        ["N1", "N3"], min_length=1, description="architectures the region may hold (default: the paper's Option A)"
+    )
+    latency_budget_s: float = Field(
+        2.5, gt=0.0, le=3600.0, description="classifier seconds a frame may take while GNSS positions arrive"
+    )
+    latency_budget_denied_s: float = Field(
+        1.8, gt=0.0, le=3600.0, description="... while none arrived in the last second (outage, jamming), s"
+    )
+    bitstream: Literal["region-share", "paper"] = Field(
+        "region-share",
+        description="partial bitstream size: the region's share of the XC7Z020's bitstream, or the paper's figures",
+    )
+    configuration_bytes_per_s: float = Field(
+        400e6, gt=0.0, le=1e11, description="configuration port bandwidth (ICAPE2: 32 bit at 100 MHz), bytes/s"
+    )
+
+    @field_validator("candidates")
+    @classmethod
+    def _each_once(cls, value: list[str]) -> list[str]:
+        if len(set(value)) != len(value):
+            raise ValueError(f"each architecture at most once, got {value}")
         return value
 
 
@@ -526,6 +566,7 @@ class Scenario(_Strict):
     imu: ImuConfig = Field(default_factory=ImuConfig)
     baro: BaroConfig = Field(default_factory=BaroConfig)
     timing: TimingConfig = Field(default_factory=TimingConfig)
+    dpr: DprConfig = Field(default_factory=DprConfig)
     fusion: FusionConfig = Field(default_factory=FusionConfig)
     output: OutputConfig = Field(default_factory=OutputConfig)
 

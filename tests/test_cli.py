@@ -3,6 +3,7 @@ never a traceback."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import signal
 import subprocess
@@ -253,7 +254,9 @@ def test_an_unwritable_output_is_a_clear_error(tmp_path: Path) -> None:
 def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
     scenario = tmp_path / "short.toml"
     scenario.write_text(
-        SHORT.format(seed=3).replace('compare = ["svr-float", "canny/ccorr"]', 'compare = ["sobel"]') + NO_FILES
+        SHORT.format(seed=3).replace('compare = ["svr-float", "canny/ccorr"]', 'compare = ["sobel"]')
+        + NO_FILES
+        + "[gnss]\noutages = [{ start_s = 5.0, end_s = 30.0 }]\n"  # the DPR core switches N1 -> N3 at about 6 s
     )
     out = tmp_path / "hw.md"
     proc = subprocess.run(
@@ -265,10 +268,41 @@ def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     page = out.read_text()
-    rows = {line.split("|")[1].strip(): line for line in page.splitlines() if line.startswith("| N") or "| ROM" in line}
-    assert set(rows) == {"N1", "N3", "N9", "ROM"}
-    cycles = {arch: int(rows[arch].split("|")[2]) for arch in rows}
-    assert cycles == {"N1": 528, "N3": 180, "N9": 64, "ROM": 1}  # 58 x 9 / NEURONS + 6, and one per clock
+    rows = {
+        cells[1]: cells
+        for line in page.splitlines()
+        if line.startswith(("| N", "| ROM", "| DPR"))
+        for cells in [[cell.strip() for cell in line.split("|")]]
+    }
+    ours = {arch: f"{arch}, our clock" for arch in ("N1", "N3", "N9", "ROM", "DPR N1 / N3")}
+    assert set(rows) == {*ours, *ours.values()}
+    dpr = rows.pop("DPR N1 / N3"), rows.pop("DPR N1 / N3, our clock")
+    header = next(line for line in page.splitlines() if line.startswith("| architecture"))
+    column = {name.strip(): i for i, name in enumerate(header.split("|"))}
+    for arch in rows:
+        assert int(rows[arch][2]) == {"N1": 528, "N3": 180, "N9": 64, "ROM": 1}[arch.split(",")[0]]  # 58 x 9 / N + 6
+    energy, flight = "energy per frame at the paper's energy per cycle (mJ)", "energy per flight (mJ)"
+    for arch, power_mw in (("N1", 5.0), ("N3", 19.0), ("N9", 7.0)):  # the paper's, without DPR
+        latency_ms = float(rows[arch][column["latency per frame (ms)"]])  # at the paper's clock
+        ours_ms = float(rows[ours[arch]][column["latency per frame (ms)"]])
+        assert ours_ms < latency_ms / 2 and "estimate" in rows[ours[arch]][column["timing model"]]
+        for row in (rows[arch], rows[ours[arch]]):  # the same energy per cycle at either clock
+            processed = int(row[column["frames processed / dropped"]].split("/")[0])
+            assert float(row[column[energy]]) == pytest.approx(power_mw * latency_ms * 1e-3, abs=1e-3)
+            assert float(row[column[flight]]) == pytest.approx(float(row[column[energy]]) * processed, abs=0.1)
+    assert rows["ROM"][column[flight]] == "-"
+    windows = int(re.search(r"x (\d+) windows", rows["N1"][column["timing model"]]).group(1))
+    per_frame = (7.0 * 528 * 50e-9 * windows, 9.0 * 180 * 120e-9 * windows)  # mJ: the paper's with DPR, N1 and N3
+    # at the paper's clocks with DPR (N1 2 s a frame, N3 1.6 s): N1 while GNSS positions arrive (the lower
+    # power), N3 in the outage (the 1.8 s budget); at ours (0.3 and 0.1 s) N1 fits both budgets
+    for row, switches in zip(dpr, ("1", "0"), strict=True):
+        assert row[column["cycles/window"]] == "528 / 180" and row[column["reconfigurations"]] == switches
+        assert "budget 2.5 s, 1.8 s without GNSS" in row[column["timing model"]]
+        processed = int(row[column["frames processed / dropped"]].split("/")[0])
+        assert min(per_frame) * processed <= float(row[column[flight]]) + 0.05 <= max(per_frame) * processed + 0.1
+    assert int(dpr[0][column["frames processed / dropped"]].split("/")[0]) < int(
+        dpr[1][column["frames processed / dropped"]].split("/")[0]
+    )  # at our clock the core keeps up with more frames
     assert f"`{scenario}`" in page and "Made with Python" in page
 
 

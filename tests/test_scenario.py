@@ -104,6 +104,15 @@ BAD_CASES = {
         GOOD + "[timing]\nclock_ns = { N7 = 20.0 }\n",
         ["timing.clock_ns", "unknown architecture 'N7'"],
     ),
+    "clock source": (GOOD + '[timing]\nclock = "vivado"\n', ["timing.clock", "'paper' or 'estimate'"]),
+    "routing factor": (
+        GOOD + "[timing]\nrouting_factor = 0.5\n",
+        ["timing.routing_factor", "greater than or equal to 1"],
+    ),
+    "dpr candidate": (GOOD + '[dpr]\ncandidates = ["N1", "ROM"]\n', ["dpr.candidates.1", "'N1', 'N3' or 'N9'"]),
+    "dpr candidate twice": (GOOD + '[dpr]\ncandidates = ["N1", "N1"]\n', ["dpr.candidates", "at most once"]),
+    "dpr budget": (GOOD + "[dpr]\nlatency_budget_denied_s = 0\n", ["dpr.latency_budget_denied_s", "greater than 0"]),
+    "dpr bitstream": (GOOD + '[dpr]\nbitstream = "full"\n', ["dpr.bitstream", "'region-share' or 'paper'"]),
     "fusion mode": (
         GOOD + '[fusion]\nvision_with_gnss = "trust"\n',
         ["fusion.vision_with_gnss", "'calibrate' or 'navigate'"],

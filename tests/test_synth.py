@@ -17,22 +17,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.errors import HarnessError
+from harness.errors import HarnessError, ScenarioError
 from harness.hw import synth
 from harness.hw.synth import (
     LITERAL_TOP,
     PAPER_AREA,
     ROM_LUT_GOAL,
+    ROUTING_FACTOR,
     AreaReport,
     NetlistCheck,
     _check_from_json,
     _check_to_json,
     area_markdown,
     area_table,
+    estimated_clock_ns,
+    parse_sta,
     parse_stat,
     restore_pmux_defaults,
     simulate_netlist,
     split_memory_inits,
+    static_timing,
     synthesize,
 )
 from harness.hw.timing import ARCHITECTURES
@@ -136,6 +140,71 @@ def test_parse_stat_rejects_what_it_cannot_read(text: str) -> None:
         parse_stat(text)
 
 
+# `sta` of Yosys 0.23 on the svm_literal N#1 netlist (captured, the path's nets and most of the histogram cut)
+STA_0_23 = """
+4. Executing STA pass (static timing analysis).
+Latest arrival time in 'svm_literal' is 6689:
+    6689 _1470_ (FDSE.S)
+           \\n1140_o
+    6285 _1907_ (CARRY4.S->CO)
+           \\_0762_ [3]
+    2550 bank_g_n1_sv_memory_bank.0.0 (RAMB36E1.CLKBWRCLK->DOBDO)
+           \\n1014_o [4]
+      96 _1164_ (BUFG.I->O)
+           \\_0452_
+       0 _1951_ (IBUF.I->O)
+           \\_0451_
+       0   \\clk_i (<primary input>)
+
+Arrival histogram:
+ legend: * represents 3 endpoint(s)
+(  6699,   6384] |+
+"""
+
+
+def test_parse_sta_reads_the_latest_arrival_and_its_path_from_its_start() -> None:
+    delay, path = parse_sta(STA_0_23)
+    assert delay == 6689
+    assert path == ["IBUF.I->O", "BUFG.I->O", "RAMB36E1.CLKBWRCLK->DOBDO", "CARRY4.S->CO", "FDSE.S"]
+    with pytest.raises(HarnessError, match="Latest arrival"):
+        parse_sta(STA_0_23.replace("Latest arrival time", "Earliest"))
+
+
+def _specify_delay(module: str, arc: str) -> int:
+    """A delay (ps) of Yosys' Xilinx cell model ``module`` from its specify block, ``arc`` as written there."""
+    text = synth._cell_models().read_text(encoding="utf-8")
+    body = re.search(rf"^module {module}\b.*?^endmodule", text, re.MULTILINE | re.DOTALL)
+    assert body is not None, module
+    found = re.search(re.escape(arc) + r"\s*=\s*(\d+)\s*;", body.group(0))
+    assert found is not None, (module, arc)
+    return int(found.group(1))
+
+
+@needs_tools
+def test_static_timing_of_a_known_chain_is_the_sum_of_its_cell_delays(tmp_path: Path) -> None:
+    luts = 5  # FDRE f0 -> n0 -> LUT1 x 5 -> n5 -> FDRE f1
+    nets = ", ".join(f"n{i}" for i in range(luts + 1))
+    lines = [
+        "module chain(input clk_i, input d_i, output q_o);",
+        f"  wire ci, clk, di, q1, {nets};",
+        "  IBUF ic (.I(clk_i), .O(ci));",
+        "  BUFG bg (.I(ci), .O(clk));",
+        "  IBUF id (.I(d_i), .O(di));",
+        "  FDRE f0 (.C(clk), .CE(1'b1), .R(1'b0), .D(di), .Q(n0));",
+        *(f"  LUT1 #(.INIT(2'b01)) l{i} (.I0(n{i}), .O(n{i + 1}));" for i in range(luts)),
+        f"  FDRE f1 (.C(clk), .CE(1'b1), .R(1'b0), .D(n{luts}), .Q(q1));",
+        "  OBUF oq (.I(q1), .O(q_o));",
+        "endmodule",
+    ]
+    netlist = tmp_path / "chain.v"
+    netlist.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    delay, path = static_timing(netlist, "chain")
+    clock_to_q = _specify_delay("FDRE", "(posedge C => (Q : D ^ IS_D_INVERTED))")
+    expected = _specify_delay("BUFG", "(I => O)") + clock_to_q + luts * _specify_delay("LUT1", "(I0 => O)")
+    assert delay == expected
+    assert path == ["IBUF.I->O", "BUFG.I->O", "FDRE.C->Q", *["LUT1.I0->O"] * luts, "FDRE.D"]
+
+
 def test_restore_pmux_defaults_from_the_vhdl_netlist() -> None:
     patched, count = restore_pmux_defaults(PMUX_VERILOG, PMUX_VHDL)
     assert count == 1  # the full 2-bit mux4 case is not a pmux
@@ -169,6 +238,8 @@ def _fake_report(arch: str, luts: int, dsp48: int = 0, top: str | None = None) -
         yosys_version="yosys",
         yosys_script="",
         pmux_defaults_restored=0,
+        cell_delay_ps=2500,
+        critical_path=["FDRE.C->Q", "LUT2.I0->O", "FDRE.D"],
     )
 
 
@@ -263,6 +334,48 @@ def test_more_neurons_take_more_luts() -> None:
     n1, n3, n9 = (synthesize(a) for a in ("N1", "N3", "N9"))
     assert n1.luts < n3.luts < n9.luts
     assert synthesize("ROM").luts < n1.luts
+
+
+_ENDPOINT_CELLS = ("FDRE", "FDSE", "FDCE", "FDPE", "RAMB18E1", "RAMB36E1", "DSP48E1", "OBUF")
+
+
+@needs_tools
+@pytest.mark.parametrize("arch", list(ARCHITECTURES), ids=list(ARCHITECTURES))
+def test_every_design_has_a_cells_only_timing_estimate(arch: str) -> None:
+    report = synthesize(arch)
+    assert 300 < report.cell_delay_ps < 20_000  # more than one flip-flop's clock-to-Q, far under the paper's 50 ns
+    assert report.critical_path[0] == "IBUF.I->O"  # from the clock pin or a data input
+    assert report.critical_path[-1].split(".")[0] in _ENDPOINT_CELLS, report.critical_path
+    assert report.fmax_cells_mhz == pytest.approx(1e6 / report.cell_delay_ps)
+    assert estimated_clock_ns(arch) == pytest.approx(report.cell_delay_ps * 1e-3 * ROUTING_FACTOR)
+    assert estimated_clock_ns(arch, 3.0) == pytest.approx(report.cell_delay_ps * 3e-3)
+    with pytest.raises(ValueError, match="at least 1"):
+        estimated_clock_ns(arch, 0.9)
+
+
+@needs_tools
+def test_a_scenario_flies_rtl_at_our_clock_estimate_or_says_a_tool_is_missing(monkeypatch: pytest.MonkeyPatch) -> None:
+    from harness.mission import _latency, scenario_model
+    from harness.navigation import frame_windows
+    from harness.scenario import load_scenario
+    from harness.sensors.camera import CameraModel
+
+    base = load_scenario("default")
+    scenario = base.with_overrides({"timing": {"clock": "estimate", "routing_factor": 3.0}})
+    camera = CameraModel.from_config(scenario.camera)
+    windows, n_sv = frame_windows(camera), len(scenario_model(scenario).dual_coef)
+    seconds, how = _latency(scenario, "rtl-N9", camera)
+    clock_ns = synthesize("N9").cell_delay_ps * 3e-3
+    assert seconds == pytest.approx(ARCHITECTURES["N9"].cycles_per_window(n_sv) * clock_ns * 1e-9 * windows)
+    assert "estimate: cells-only path x 3" in how
+    paper_s, paper_how = _latency(base, "rtl-N9", camera)  # the default: the paper's 50 ns
+    assert paper_s == pytest.approx(ARCHITECTURES["N9"].cycles_per_window(n_sv) * 50e-9 * windows)
+    assert "estimate" not in paper_how
+    pinned = scenario.with_overrides({"timing": {"clock_ns": {"N9": 7.0}}})  # an explicit period wins
+    assert _latency(pinned, "rtl-N9", camera)[0] == pytest.approx(paper_s * 7.0 / 50.0)
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(ScenarioError, match="timing.clock = 'estimate': (ghdl|yosys) is not on PATH"):
+        _latency(scenario, "rtl-N9", camera)
 
 
 @needs_tools

@@ -3,68 +3,122 @@ navigation error it leads to in a scenario (``harness hardware`` writes ``result
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from harness.eval.report import run_errors
+from harness.eval.report import RunErrors, run_errors
 from harness.eval.tables import Table
 from harness.hw.synth import synthesize
 from harness.hw.timing import ARCHITECTURES
 from harness.io.results import versions_note
-from harness.mission import Progress, run_mission, scenario_model
-from harness.scenario import load_scenario
-from harness.vision.edges.rtl import detector_name
+from harness.mission import MissionResult, Progress, run_mission, scenario_model
+from harness.navigation import frame_windows
+from harness.scenario import Scenario, load_scenario
+from harness.sensors.camera import CameraModel
+from harness.vision.edges.rtl import DPR_DETECTOR, detector_name
 
 __all__ = ["hardware_markdown", "hardware_table"]
 
 
+_CLOCKS = {"paper": "", "estimate": ", our clock"}  # timing.clock -> the rows' label suffix
+_COLUMNS = (
+    "architecture",
+    "cycles/window",
+    "timing model",
+    "latency per frame (ms)",
+    "frames processed / dropped",
+    "reconfigurations",
+    "fixes used",
+    "fix age at use, median (s)",
+    "LUTs",
+    "FFs",
+    "DSP48",
+    "energy per frame at the paper's energy per cycle (mJ)",
+    "energy per flight (mJ)",
+    "RMS error (m)",
+    "RMS error in outage (m)",
+)
+
+
 def hardware_table(scenario_path: str | Path, progress: Progress | None = None) -> tuple[Table, str]:
-    """Fly the scenario with every rtl-* pipeline; return the table and the scenario's description."""
+    """Fly the scenario with every rtl-* pipeline and the DPR core, once at the paper's clocks and once
+    at our estimated ones (``timing.clock``); return the table and the scenario's description."""
     base = load_scenario(scenario_path)
-    names = [detector_name(arch) for arch in ARCHITECTURES.values()]
-    scenario = base.with_overrides({"pipelines": {"compare": names}})
-    result = run_mission(scenario, progress)
-    by_name = {e.run.name.split("/")[0]: e for e in run_errors(result)}
+    names = [*(detector_name(arch) for arch in ARCHITECTURES.values()), DPR_DETECTOR]
     rows = []
+    for clock, suffix in _CLOCKS.items():
+        scenario = base.with_overrides({"pipelines": {"compare": names}, "timing": {"clock": clock}})
+        rows += _architecture_rows(scenario, run_mission(scenario, progress), suffix)
+    return Table.build(_COLUMNS, rows), f"`{scenario_path}` (hash {base.content_hash()}, seed {base.seed})"
+
+
+def _architecture_rows(scenario: Scenario, result: MissionResult, suffix: str) -> list[tuple[str, ...]]:
+    """One row per architecture, and one for the DPR core, of a mission flown with all of them."""
+    by_name = {e.run.name.split("/")[0]: e for e in run_errors(result)}
+    windows = frame_windows(CameraModel.from_config(scenario.camera))
     n_sv = len(scenario_model(scenario).dual_coef)
+    rows: list[tuple[str, ...]] = []
     for arch in ARCHITECTURES.values():
         e = by_name[detector_name(arch)]
-        area = synthesize(arch.id)
-        outage = e.phase == "outage"
-        dropped = sum(d.reason.startswith("core busy") for d in e.run.decisions)
-        ages = [u.t_arrival_s - u.t_capture_s for u in e.run.solution.updates if u.kind == "vision" and u.accepted]
+        processed = [d for d in e.run.decisions if not d.reason.startswith("core busy")]
+        power_w = arch.paper_power_w(scenario.timing.dpr)
+        # the paper's energy per cycle (its power x its period), whatever clock the row flies at
+        frame_j = None if power_w is None else power_w * arch.frame_latency_s(n_sv, windows, dpr=scenario.timing.dpr)
+        energy = None if frame_j is None else [frame_j] * len(processed)
         rows.append(
-            (
-                arch.id,
-                str(arch.cycles_per_window(n_sv)),
-                e.run.timing.split(": ", 1)[-1],
-                f"{e.run.latency_s * 1e3:.3f}",
-                f"{len(e.run.decisions) - dropped} / {dropped}",
-                str(sum(d.used for d in e.run.decisions)),
-                f"{np.median(ages):.3f}" if ages else "-",
-                str(area.luts),
-                str(area.ffs),
-                str(area.dsp48),
-                f"{np.sqrt(np.mean(e.error_m**2)):.2f}",
-                f"{np.sqrt(np.mean(e.error_m[outage] ** 2)):.2f}" if outage.any() else "-",
-            )
+            _row(arch.id + suffix, str(arch.cycles_per_window(n_sv)), e, e.run.latency_s, "-", energy, [arch.id])
         )
-    columns = (
-        "architecture",
-        "cycles/window",
-        "timing model",
-        "latency per frame (ms)",
-        "frames processed / dropped",
-        "fixes used",
-        "fix age at use, median (s)",
-        "LUTs",
-        "FFs",
-        "DSP48",
-        "RMS error (m)",
-        "RMS error in outage (m)",
+    e = by_name[DPR_DETECTOR]
+    schedule = e.run.dpr
+    assert schedule is not None  # the rtl-dpr run keeps its core's schedule
+    held = [a for a in schedule.architecture if a]
+    candidates = scenario.dpr.candidates
+    energy = []
+    for name in held:  # at the paper's period and power with DPR
+        arch = ARCHITECTURES[name]
+        latency = arch.frame_latency_s(n_sv, windows, clock_ns=arch.clock_ns(dpr=True))
+        energy.append(float(arch.paper_power_dpr_mw or 0.0) * 1e-3 * latency)
+    cycles = " / ".join(str(ARCHITECTURES[a].cycles_per_window(n_sv)) for a in candidates)
+    label = f"DPR {' / '.join(candidates)}{suffix}"
+    mean_busy = float(np.mean(schedule.busy_s[schedule.busy_s > 0])) if held else 0.0
+    rows.append(_row(label, cycles, e, mean_busy, str(schedule.reconfigurations), energy, candidates))
+    return rows
+
+
+def _row(
+    label: str,
+    cycles: str,
+    e: RunErrors,
+    latency_s: float,
+    reconfigurations: str,
+    energy_j: list[float] | None,
+    archs: Sequence[str],
+) -> tuple[str, ...]:
+    """A table row: ``latency_s`` per frame (s), ``energy_j`` per processed frame (J; None: no figure),
+    the area of the largest of ``archs`` (a reconfigurable region must hold each)."""
+    dropped = sum(d.reason.startswith("core busy") for d in e.run.decisions)
+    ages = [u.t_arrival_s - u.t_capture_s for u in e.run.solution.updates if u.kind == "vision" and u.accepted]
+    area = max((synthesize(a) for a in archs), key=lambda r: r.luts)
+    outage = e.phase == "outage"
+    return (
+        label,
+        cycles,
+        e.run.timing.split(": ", 1)[-1] if e.run.dpr is None else e.run.timing,
+        f"{latency_s * 1e3:.3f}",
+        f"{len(e.run.decisions) - dropped} / {dropped}",
+        reconfigurations,
+        str(sum(d.used for d in e.run.decisions)),
+        f"{np.median(ages):.3f}" if ages else "-",
+        str(area.luts),
+        str(area.ffs),
+        str(area.dsp48),
+        "-" if not energy_j else f"{np.mean(energy_j) * 1e3:.3f}",
+        "-" if energy_j is None else f"{np.sum(energy_j) * 1e3:.1f}",
+        f"{np.sqrt(np.mean(e.error_m**2)):.2f}",
+        f"{np.sqrt(np.mean(e.error_m[outage] ** 2)):.2f}" if outage.any() else "-",
     )
-    return Table.build(columns, rows), f"`{scenario_path}` (hash {scenario.content_hash()}, seed {scenario.seed})"
 
 
 def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tuple[Table, str]:
@@ -78,7 +132,25 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
         "the classifier only, not orthorectification, binarisation or correlation. Each pipeline has one core "
         f'(`timing.busy_core` = "{policy}"; with "drop" a frame captured while the core is still busy with '
         'the previous one is dropped, with "queue" it waits). Area from `harness synth` (Yosys synth_xilinx, '
-        "xc7).\n\n"
+        "xc7). "
+        "Each architecture flies twice: at the paper's clock periods (rows N1, N3, N9: 100, 50 and 50 ns; ROM "
+        '10 ns), and at ours (rows "our clock", `timing.clock = "estimate"`: the netlist\'s cells-only critical '
+        "path x a routing factor, `results/hw_area.md`); the timing-model column gives the period. Energy = the "
+        "paper's power for that architecture (its results table: N1 5 mW, N3 19 mW, N9 7 mW without DPR; 7, 9 and "
+        "4 mW with) x its clock period x our cycles per frame, i.e. the paper's energy per clock cycle, whatever "
+        "clock the row flies at (dynamic power, proportional to the clock), x the frames processed for the flight. "
+        "It is the paper's figure for its own design applied to our cycle counts, not a power estimate of ours; "
+        "the ROM has no paper figure.\n\n"
+        "The DPR rows are one reconfigurable region (`rtl-dpr`, `[dpr]` of the scenario, `harness/hw/dpr.py`) "
+        "holding one of the candidates at a time, chosen per frame like the paper's Sel_NeuronMode: the "
+        "lowest-power candidate (the paper's power with DPR) whose classifier latency fits the frame's budget "
+        "(one while GNSS positions arrive, a tighter one when none came in the last second), else the fastest; "
+        "at the paper's clock periods with DPR (N1 50 ns, N3 120 ns, N9 100 ns) or ours. A switch first loads "
+        "the partial bitstream through the configuration port (the region's share of the XC7Z020 bitstream, or "
+        "the paper's sizes; 400 MB/s), during which the core classifies nothing. Latency = the mean over the "
+        "frames processed; area = the largest candidate's; energy = each frame's architecture's power with "
+        "DPR x its period with DPR x its cycles. `results/paper_hardware_arithmetic.md` says why the paper's "
+        "own DPR figures cannot be used as they stand.\n\n"
         f"{versions_note()}\n\n{table.to_markdown()}"
     )
     return table, page

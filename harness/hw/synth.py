@@ -19,6 +19,13 @@ Yosys 0.23 reads in time growing faster than the block (14 s of a 45 s synthesis
 blocks of :data:`MEMORY_INIT_CHUNK` words, the same assignments in the same order (Yosys 0.23 writes
 the same netlist, byte for byte, for every design the tests synthesise).
 
+Each netlist also gets a first-order timing estimate: Yosys' ``sta`` over the cell delays of its
+Xilinx simulation models (the ``specify`` blocks of ``share/yosys/xilinx/cells_sim.v``, Artix-7
+figures from prjxray-db: the ZYNQ-7's 28 nm fabric). It counts the cells and the setup times the
+models give (none for a flip-flop's D input: the models cannot hold its negative figure), **no
+routing**: :attr:`AreaReport.cell_delay_ps` is a lower bound of the clock period, and
+:func:`estimated_clock_ns` multiplies it by a stated routing factor.
+
 Reports are cached as JSON under ``harness.geo.source.cache_dir() / "synth"``, keyed by the
 contents of the HDL sources, the architecture, top level and generics, the tool versions and the
 Yosys script; the tools run in a temporary folder there. :func:`area_table` puts the reports next to
@@ -56,6 +63,10 @@ __all__ = [
     "YOSYS_FAMILY",
     "ROM_LUT_GOAL",
     "synthesize",
+    "static_timing",
+    "parse_sta",
+    "ROUTING_FACTOR",
+    "estimated_clock_ns",
     "LITERAL_TOP",
     "DEFAULT_MAX_SV",
     "literal_area",
@@ -79,7 +90,10 @@ PAPER_AREA: dict[str, tuple[int, int]] = {"N1": (969, 535), "N3": (2865, 637), "
 ROM_LUT_GOAL = 20  # the truth-table architecture should stay under this many LUTs
 YOSYS_FAMILY = "xc7"  # ZYNQ-7 fabric is 7-series
 _GHDL_STD = "--std=08"
-_CACHE_FORMAT = 1  # bump when the report's fields or their meaning change
+_CACHE_FORMAT = 2  # bump when the report's fields or their meaning change (2: the cell-delay timing estimate)
+# Routing delay assumed equal to the cells' on the critical path (7-series paths are usually near half
+# routing); our clock estimate is the cells-only delay times this.
+ROUTING_FACTOR = 2.0
 _TAIL_LINES = 30
 _MAX_WARNINGS = 20
 
@@ -120,6 +134,8 @@ class AreaReport:
     yosys_version: str
     yosys_script: str
     pmux_defaults_restored: int  # GHDL 2.0 Verilog pmux cases given back their default
+    cell_delay_ps: int  # Yosys sta: the longest path over cell delays and setup times, no routing, ps
+    critical_path: list[str]  # that path's cell pins, from its start to its end (e.g. "FDRE.C->Q")
     warnings: list[str] = field(default_factory=list)  # Yosys warnings (the first few)
     ghdl_s: float = 0.0
     yosys_s: float = 0.0
@@ -130,6 +146,11 @@ class AreaReport:
     def bram(self) -> float:
         """Block RAM in 36 Kb tiles, as Vivado's utilisation report counts them."""
         return self.ramb36 + 0.5 * self.ramb18
+
+    @property
+    def fmax_cells_mhz(self) -> float:
+        """The clock rate the cells alone would allow (an upper bound: routing is not counted), MHz."""
+        return 1e6 / self.cell_delay_ps
 
     @property
     def wall_s(self) -> float:
@@ -209,6 +230,42 @@ def _yosys_script(top: str) -> str:
         f"read_verilog design.v; synth_xilinx -family {YOSYS_FAMILY} -flatten -top {top}; "
         "tee -q -o stat.txt stat; write_verilog -noattr netlist.v"
     )
+
+
+def _sta_script(top: str, netlist: str, cell_models: Path) -> str:
+    return (
+        f"read_verilog -lib -specify {cell_models}; read_verilog {netlist}; hierarchy -top {top}; tee -q -o sta.txt sta"
+    )
+
+
+_STA_LATEST_RE = re.compile(r"^Latest arrival time in '[^']+' is (\d+):\s*$")
+_STA_STEP_RE = re.compile(r"^\s+(\d+)\s+\S+\s+\((\S+)\)\s*$")
+
+
+def static_timing(netlist: Path, top: str) -> tuple[int, list[str]]:
+    """Yosys ``sta`` of a netlist of Xilinx cells with the delays of their simulation models: the latest
+    arrival over cells only (ps) and its path's cell pins, start first (see :func:`parse_sta`)."""
+    with tempfile.TemporaryDirectory(prefix="sta-", dir=_synth_folder()) as tmp:
+        script = _sta_script(top, str(netlist.resolve()), _cell_models())
+        _run([_require("yosys"), "-q", "-p", script], f"Yosys sta of {top}", Path(tmp))
+        return parse_sta((Path(tmp) / "sta.txt").read_text(encoding="utf-8"))
+
+
+def parse_sta(text: str) -> tuple[int, list[str]]:
+    """The latest arrival (ps) and its path's cell pins, start first, from Yosys' ``sta`` text."""
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        found = _STA_LATEST_RE.match(line)
+        if found:
+            steps = []
+            for step in lines[i + 1 :]:
+                cell = _STA_STEP_RE.match(step)
+                if cell:
+                    steps.append(cell.group(2))
+                elif not step.strip() or not step.startswith(" "):
+                    break
+            return int(found.group(1)), steps[::-1]
+    raise SynthError(f"no 'Latest arrival time' in the yosys sta output:\n{_tail(text)}")
 
 
 _SECTION_RE = re.compile(r"^\s*=== (.+) ===\s*$")
@@ -353,9 +410,8 @@ def _cache_key(spec: Architecture, top: str, generics: Mapping[str, str], versio
     for path in [FILES_LIST, *hdl_sources()]:
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    h.update(
-        json.dumps([_CACHE_FORMAT, spec.id, top, sorted(generics.items()), *versions, _yosys_script(top)]).encode()
-    )
+    scripts = [_yosys_script(top), _sta_script(top, "netlist.v", Path("cells_sim.v"))]  # paths are the machine's
+    h.update(json.dumps([_CACHE_FORMAT, spec.id, top, sorted(generics.items()), *versions, *scripts]).encode())
     return h.hexdigest()[:16]
 
 
@@ -387,6 +443,7 @@ def _report(
     warnings: list[str],
     times: tuple[float, float],
     key: str,
+    sta: tuple[int, list[str]],
 ) -> AreaReport:
     return AreaReport(
         arch=spec.id,
@@ -407,6 +464,8 @@ def _report(
         yosys_version=versions[1],
         yosys_script=_yosys_script(top),
         pmux_defaults_restored=patched,
+        cell_delay_ps=sta[0],
+        critical_path=sta[1],
         warnings=warnings[:_MAX_WARNINGS],
         ghdl_s=round(times[0], 3),
         yosys_s=round(times[1], 3),
@@ -456,13 +515,14 @@ def synthesize(
         ghdl_s = time.perf_counter() - start
         start = time.perf_counter()
         done = _run([yosys, "-q", "-l", "yosys.log", "-p", _yosys_script(unit)], f"Yosys synth_xilinx of {unit}", work)
-        yosys_s = time.perf_counter() - start
         cells = parse_stat((work / "stat.txt").read_text(encoding="utf-8"))
+        sta = static_timing(work / "netlist.v", unit)
+        yosys_s = time.perf_counter() - start
         (work / "netlist.v").replace(_netlist_path(spec.id, unit, key))  # a rename: the work folder is a sibling
         log = (work / "yosys.log").read_text(encoding="utf-8", errors="replace")
         warnings = [line.strip() for line in (log + done.stderr).splitlines() if line.startswith("Warning:")]
     report = _report(
-        spec, unit, generic_text, cells, versions, patched, list(dict.fromkeys(warnings)), (ghdl_s, yosys_s), key
+        spec, unit, generic_text, cells, versions, patched, list(dict.fromkeys(warnings)), (ghdl_s, yosys_s), key, sta
     )
     write_json_atomic(cached, report.to_json())
     return report
@@ -486,6 +546,14 @@ def literal_area(arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = T
     return synthesize(
         spec.id, top=LITERAL_TOP, generics={"NEURONS": spec.neurons, "MAX_SV": max_sv}, use_cache=use_cache
     )
+
+
+def estimated_clock_ns(arch: str, routing_factor: float = ROUTING_FACTOR) -> float:
+    """Our clock period for architecture ``arch``'s own design (``svm_core`` or ``svm_rom``), ns: the
+    cells-only critical path of its synthesised netlist (:func:`synthesize`, cached) times ``routing_factor``."""
+    if routing_factor < 1.0:
+        raise ValueError(f"the routing factor multiplies the cells' delay and must be at least 1, got {routing_factor}")
+    return synthesize(arch).cell_delay_ps * 1e-3 * routing_factor
 
 
 @dataclass(frozen=True)
@@ -551,7 +619,7 @@ endmodule
 """
 
 
-def _cells_sim() -> Path:
+def _cell_models() -> Path:
     """Yosys' simulation models of the Xilinx cells (``share/yosys/xilinx/cells_sim.v`` beside the binary)."""
     yosys = Path(_require("yosys")).resolve()
     path = yosys.parent.parent / "share" / "yosys" / "xilinx" / "cells_sim.v"
@@ -633,7 +701,7 @@ def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
     with tempfile.TemporaryDirectory(prefix=f"sim-{report.arch}-", dir=_synth_folder()) as tmp:
         work = Path(tmp)
         (work / "tb.v").write_text(_testbench(report.top, int(width.group(1)) + 1), encoding="utf-8")
-        sources = ["tb.v", str(netlist), str(_cells_sim())]
+        sources = ["tb.v", str(netlist), str(_cell_models())]
         start = time.perf_counter()
         if chosen == "verilator":
             flags = ["--binary", "-j", "4", "-Wno-fatal", "-Wno-lint", "-Wno-style", "--top-module", "tb"]
@@ -686,6 +754,9 @@ def area_table(reports: Sequence[AreaReport], n_sv: int | None = None) -> Table:
     columns = (
         "architecture",
         "cycles/window",
+        "cells-only delay (ns)",
+        f"our clock (ns, x{ROUTING_FACTOR:g})",
+        "paper clock (ns)",
         "LUTs",
         "FFs",
         "DSP48",
@@ -705,6 +776,9 @@ def area_table(reports: Sequence[AreaReport], n_sv: int | None = None) -> Table:
             (
                 _label(r),
                 literal_model.cycles_per_window(n_sv, spec.neurons) if literal else spec.cycles_per_window(n_sv),
+                f"{r.cell_delay_ps * 1e-3:.2f}",
+                f"{r.cell_delay_ps * 1e-3 * ROUTING_FACTOR:.1f}",
+                f"{spec.paper_clock_ns:g}" if spec.paper_clock_ns is not None else "-",
                 r.luts,
                 r.ffs,
                 r.dsp48,
@@ -766,9 +840,11 @@ def area_markdown(
     first = reports[0] if reports else None
     versions = f"{first.ghdl_version}; {first.yosys_version}" if first else "-"
     runs = "\n".join(
-        f"- {r.arch} ({r.top}, {', '.join(f'{k}={v}' for k, v in r.generics.items()) or 'no generics'}): "
+        f"- {r.arch} ({r.top}, {', '.join(f'{k}={v}' for k, v in sorted(r.generics.items())) or 'no generics'}): "
         "cells: "
         + ", ".join(f"{c} {n}" for c, n in r.cells.items())
+        + f"; critical path {r.cell_delay_ps} ps: "
+        + " > ".join(r.critical_path)
         + (f"; {r.latches} LATCHES" if r.latches else "")
         + (f"; {r.lutram} LUTs as memory" if r.lutram else "")
         + (f"; {r.pmux_defaults_restored} pmux default(s) restored" if r.pmux_defaults_restored else "")
@@ -806,6 +882,15 @@ def area_markdown(
         f"an EXP table and the alpha multiply, with memories for {DEFAULT_MAX_SV} support vectors written at run "
         "time (its area does not depend on the model), and is the one to compare with the paper's figures. "
         "Cycles per window are the formulas the cosimulation tests check exactly.\n\n"
+        "Timing: `yosys sta` on each netlist with the Xilinx cell models' delays (`read_verilog -lib -specify "
+        "cells_sim.v`: Yosys' `specify` figures, from prjxray-db's Artix-7 timing, the same 28 nm fabric as "
+        "ZYNQ-7). **It counts the cells only, no routing** (with the setup times the models give: none for a "
+        "flip-flop's D input, whose figure is negative), so the cells-only delay is a "
+        "lower bound of the clock period. Our clock is that delay times "
+        f"{ROUTING_FACTOR:g} (routing assumed to add as much again; `timing.routing_factor` in a scenario changes "
+        'it), and a scenario flies our designs at our clock with `timing.clock = "estimate"`; the default, '
+        '`"paper"`, uses the paper\'s periods (its Vivado results for its own designs), for comparisons with the '
+        "paper. The critical path of each design is listed under Runs.\n\n"
         f"Tools: {versions}. Model {first.model_hash if first else '-'}. {versions_note()}\n\n"
         f"{table.to_markdown()}\n"
         "## Goals\n\n" + "\n".join(_goals(reports)) + "\n\n"

@@ -2,8 +2,9 @@
 
 The cycle formulas are those stated in the entity headers of ``hdl/svm_core.vhd`` and
 ``hdl/svm_rom.vhd``; the cosimulation tests measure them exactly. The paper's figures
-(ZYNQ-7, with and without dynamic partial reconfiguration, DPR) come from its results table:
-clock period, total DPR run time and latency per frame. This module imports nothing heavy: the
+(ZYNQ-7, with and without dynamic partial reconfiguration, DPR) come from its results table
+(``shared/PAPER.md``, "Results per architecture"): clock period, total DPR run time, latency per
+frame and power. This module imports nothing heavy: the
 cocotb benches import it inside the simulator.
 """
 
@@ -34,6 +35,8 @@ class Architecture:
     paper_dpr_run_time_us: float | None = None  # total DPR run time
     paper_latency_s: float | None = None  # the paper's latency per frame, without DPR
     paper_latency_dpr_s: float | None = None  # ... with DPR
+    paper_power_mw: float | None = None  # the paper's power, without DPR, mW
+    paper_power_dpr_mw: float | None = None  # ... with DPR
 
     @property
     def passes(self) -> int:
@@ -53,6 +56,11 @@ class Architecture:
         if period is None:
             raise ValueError(f"the paper gives no clock period for {self.id} ({'with' if dpr else 'without'} DPR)")
         return period
+
+    def paper_power_w(self, dpr: bool = False) -> float | None:
+        """The paper's power for this architecture, without or with DPR, W (None where it gives none)."""
+        milliwatts = self.paper_power_dpr_mw if dpr else self.paper_power_mw
+        return None if milliwatts is None else milliwatts * 1e-3
 
     def frame_latency_s(
         self, n_sv: int, windows_per_frame: int, *, clock_ns: float | None = None, dpr: bool = False
@@ -83,6 +91,8 @@ ARCHITECTURES: dict[str, Architecture] = {
             paper_dpr_run_time_us=74.10,
             paper_latency_s=0.19,
             paper_latency_dpr_s=96e-6,
+            paper_power_mw=5.0,
+            paper_power_dpr_mw=7.0,
         ),
         Architecture(
             "N3",
@@ -94,6 +104,8 @@ ARCHITECTURES: dict[str, Architecture] = {
             paper_dpr_run_time_us=26.00,
             paper_latency_s=32.10e-6,
             paper_latency_dpr_s=77.04e-6,
+            paper_power_mw=19.0,
+            paper_power_dpr_mw=9.0,
         ),
         Architecture(
             "N9",
@@ -105,6 +117,8 @@ ARCHITECTURES: dict[str, Architecture] = {
             paper_dpr_run_time_us=7.38,
             paper_latency_s=10.95e-6,
             paper_latency_dpr_s=21.60e-6,
+            paper_power_mw=7.0,
+            paper_power_dpr_mw=4.0,
         ),
         Architecture("ROM", "512-entry truth table, one window per clock", "svm_rom", 0),
     )

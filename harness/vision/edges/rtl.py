@@ -1,5 +1,8 @@
 """``rtl-N1``, ``rtl-N3``, ``rtl-N9``, ``rtl-rom``: edges computed by the VHDL classifiers in GHDL.
 
+``rtl-dpr`` is one reconfigurable region that holds N#1, N#3 or N#9 by turns (``[dpr]`` of a
+scenario, :mod:`harness.hw.dpr`): its edges are what all three computed, checked to agree.
+
 At start-up the chosen architecture is driven through all 512 binary windows in a cocotb +
 GHDL cosimulation (cached by model hash and RTL source hash); frames are then classified from
 the decisions the RTL produced, by table look-up. ``harness.hw.cosim.stream_image`` pushes whole
@@ -19,10 +22,11 @@ from harness.hw.timing import ARCHITECTURES, Architecture
 from harness.vision.edges.base import DetectorSpec, WindowDetector, inner_mask, register, restrict_to_mask
 from harness.vision.preprocess import binarise
 from harness.vision.svr import SvrModel, load_model
-from harness.vision.windows import apply_truth_table, pattern_index
+from harness.vision.windows import all_patterns, apply_truth_table, pattern_index
 
 __all__ = [
     "RTL_PREFIX",
+    "DPR_DETECTOR",
     "SPECS",
     "StreamedRtlDetector",
     "architecture_of",
@@ -32,11 +36,13 @@ __all__ = [
 ]
 
 RTL_PREFIX = "rtl-"
+DPR_DETECTOR = "rtl-dpr"
 
 
 def architecture_of(detector_name: str) -> Architecture | None:
-    """The hardware architecture behind an ``rtl-*`` detector name, or None for software detectors."""
-    if not detector_name.startswith(RTL_PREFIX):
+    """The hardware architecture behind an ``rtl-*`` detector name, or None for software detectors and
+    for ``rtl-dpr``, whose architecture changes in flight."""
+    if not detector_name.startswith(RTL_PREFIX) or detector_name == DPR_DETECTOR:
         return None
     return ARCHITECTURES[detector_name.removeprefix(RTL_PREFIX).upper()]
 
@@ -104,13 +110,33 @@ def streamed_detector(name: str, every: int, model: SvrModel | None = None) -> S
     return StreamedRtlDetector(base.name, base.classify, arch_id=arch.id, every=every, model=chosen)
 
 
+def dpr_detector(model: SvrModel) -> WindowDetector:
+    """``rtl-dpr``: the decisions N#1, N#3 and N#9 computed in GHDL, which must agree (the region's
+    architecture then changes only when a fix arrives, not what it says)."""
+    tables = {arch.id: rtl_detector(arch, model) for arch in ARCHITECTURES.values() if arch.neurons}
+    (first, reference), *others = ((arch, d.classify(all_patterns())) for arch, d in tables.items())
+    for arch, decisions in others:
+        if not np.array_equal(decisions, reference):
+            raise HarnessError(f"{DPR_DETECTOR}: {arch} and {first} classify the 512 windows differently")
+    return WindowDetector(DPR_DETECTOR, tables[first].classify)
+
+
 SPECS = [
+    *(
+        register(
+            DetectorSpec(
+                detector_name(arch),
+                f"VHDL {arch.description}, cosimulated in GHDL",
+                partial(rtl_detector, arch),
+            )
+        )
+        for arch in ARCHITECTURES.values()
+    ),
     register(
         DetectorSpec(
-            detector_name(arch),
-            f"VHDL {arch.description}, cosimulated in GHDL",
-            partial(rtl_detector, arch),
+            DPR_DETECTOR,
+            "VHDL N#1 / N#3 / N#9 in one reconfigurable region, chosen per frame ([dpr]), cosimulated in GHDL",
+            dpr_detector,
         )
-    )
-    for arch in ARCHITECTURES.values()
+    ),
 ]

@@ -1,0 +1,152 @@
+"""Dynamic partial reconfiguration (DPR): one reconfigurable region holding N#1, N#3 or N#9, chosen per frame.
+
+The paper switches architectures with a signal ``Sel_NeuronMode`` (its Option A: N#1 for low power or
+N#3 for a short response; Option B: N#1 for the smallest area or N#9 for the lowest power and
+latency). :func:`select_architecture` is such a policy: the lowest-power candidate whose classifier
+latency fits the frame's latency budget, else the fastest. :func:`dpr_schedule` runs it over a
+flight's frames on one core: a switch first loads the new partial bitstream through the
+configuration port (ICAPE2: 32 bit at 100 MHz, 400 MB/s), during which the core classifies nothing.
+
+The partial bitstream's size is either the paper's (875, 913 and 831 KB) or, by default, the
+region's share of the device: its LUTs (the paper's reconfigurable-region figures: 924, 927 and 955)
+over the XC7Z020's 53 200, times that device's full bitstream (32 364 512 bits, 4 045 564 bytes:
+UG470's table of bitstream lengths, the figure U-Boot's ``XILINX_XC7Z020_SIZE`` holds): 70 to 73 KB,
+0.18 ms at 400 MB/s. The paper's sizes are 11 to 13 times that share (a region of whole clock-region
+columns is larger than its logic); neither fits in the paper's own DPR run times
+(``results/paper_hardware_arithmetic.md``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.hw.timing import ARCHITECTURES
+
+__all__ = [
+    "DEVICE_LUTS",
+    "FULL_BITSTREAM_BYTES",
+    "ICAP_BYTES_PER_S",
+    "PAPER_REGION_LUTS",
+    "PAPER_PARTIAL_BITSTREAM_BYTES",
+    "partial_bitstream_bytes",
+    "select_architecture",
+    "DprSchedule",
+    "dpr_schedule",
+    "GNSS_PRESENT_S",
+    "DprCore",
+]
+
+DEVICE_LUTS = 53_200  # XC7Z020 (the paper's ZYNQ-7 device): LUTs of the whole fabric
+FULL_BITSTREAM_BYTES = 32_364_512 // 8  # XC7Z020 configuration bitstream
+ICAP_BYTES_PER_S = 400e6  # ICAPE2: 32 bit per cycle at 100 MHz
+PAPER_REGION_LUTS = {"N1": 924, "N3": 927, "N9": 955}  # the paper's reconfigurable region, per architecture
+PAPER_PARTIAL_BITSTREAM_BYTES = {"N1": 875_000, "N3": 913_000, "N9": 831_000}  # the paper's, 1 KB = 1000 bytes
+
+
+def partial_bitstream_bytes(arch: str, source: str = "region-share") -> int:
+    """Bytes of ``arch``'s partial bitstream: the region's share of the device's full bitstream
+    (``"region-share"``) or the paper's figure (``"paper"``)."""
+    if arch not in PAPER_REGION_LUTS:
+        raise ValueError(f"no reconfigurable-region figures for {arch!r}; known: {', '.join(PAPER_REGION_LUTS)}")
+    if source == "paper":
+        return PAPER_PARTIAL_BITSTREAM_BYTES[arch]
+    if source != "region-share":
+        raise ValueError(f"unknown partial bitstream source {source!r}; use 'region-share' or 'paper'")
+    return round(FULL_BITSTREAM_BYTES * PAPER_REGION_LUTS[arch] / DEVICE_LUTS)
+
+
+def select_architecture(latency_s: Mapping[str, float], power_w: Mapping[str, float], budget_s: float) -> str:
+    """``Sel_NeuronMode``: of the candidates (the keys of ``latency_s``, classifier seconds per frame),
+    the lowest-power one (``power_w``, W) whose latency fits ``budget_s``; when none fits, the fastest.
+    Ties go to the candidate named first."""
+    fitting = [a for a in latency_s if latency_s[a] <= budget_s]
+    if fitting:
+        return min(fitting, key=lambda a: power_w[a])
+    return min(latency_s, key=lambda a: latency_s[a])
+
+
+@dataclass(frozen=True)
+class DprSchedule:
+    """What one core with a reconfigurable region did with a flight's frames.
+
+    Per frame: ``arrival_s``, when its result leaves the core (NaN: dropped, the core was busy);
+    ``architecture``, what the region held when it was classified ("" when dropped); ``busy_s``,
+    the classifier's seconds on it (0 when dropped). Per flight: the switches and their seconds.
+    """
+
+    arrival_s: np.ndarray
+    architecture: list[str]
+    busy_s: np.ndarray
+    reconfigurations: int
+    reconfiguration_s: float
+
+
+def dpr_schedule(
+    capture_s: np.ndarray,
+    budget_s: np.ndarray,
+    latency_s: Mapping[str, float],
+    power_w: Mapping[str, float],
+    load_s: Mapping[str, float],
+    *,
+    policy: str = "drop",
+    initial: str | None = None,
+) -> DprSchedule:
+    """Run :func:`select_architecture` over frames captured at ``capture_s`` (s, increasing), frame k
+    with latency budget ``budget_s[k]`` (s), on one core: a frame captured while the core is busy is
+    dropped (``policy`` "drop") or waits its turn ("queue"); a frame that needs another architecture
+    first loads it, ``load_s[arch]`` seconds. The region starts with ``initial`` (default: the first
+    frame's choice, loaded before the flight)."""
+    if policy not in ("drop", "queue"):
+        raise ValueError(f"unknown busy-core policy {policy!r} for a DPR core; use 'drop' or 'queue'")
+    for arch in latency_s:
+        if arch not in ARCHITECTURES or arch not in power_w or arch not in load_s:
+            raise ValueError(f"candidate {arch!r} needs a latency, a power and a load time")
+    n = len(capture_s)
+    arrival, busy = np.full(n, np.nan), np.zeros(n)
+    held: list[str] = [""] * n
+    loaded = initial
+    free, switches, switching_s = -np.inf, 0, 0.0
+    for k, t in enumerate(capture_s):
+        if policy == "drop" and t < free:
+            continue
+        start = max(t, free)
+        choice = select_architecture(latency_s, power_w, float(budget_s[k]))
+        if loaded is None:
+            loaded = choice
+        elif choice != loaded:
+            start += load_s[choice]
+            switches, switching_s, loaded = switches + 1, switching_s + load_s[choice], choice
+        busy[k] = latency_s[choice]
+        free = arrival[k] = start + busy[k]
+        held[k] = choice
+    return DprSchedule(arrival, held, busy, switches, switching_s)
+
+
+GNSS_PRESENT_S = 1.0  # a DPR core counts GNSS as present while a position arrived within this many seconds
+
+
+@dataclass(frozen=True)
+class DprCore:
+    """A reconfigurable core: per candidate architecture its classifier seconds per frame, its power
+    (W) and the seconds to load its partial bitstream; the latency budgets with and without GNSS (s);
+    what happens to a frame captured while the core is busy ("drop" or "queue")."""
+
+    latency_s: dict[str, float]
+    power_w: dict[str, float]
+    load_s: dict[str, float]
+    budget_s: float
+    budget_denied_s: float
+    policy: str = "drop"
+
+    def schedule(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprSchedule:
+        """:func:`dpr_schedule` over frames captured at ``capture_s`` (s), each with the denied budget
+        when no GNSS position was captured in the :data:`GNSS_PRESENT_S` before it (``gnss_s``: the
+        positions' capture times, s, increasing)."""
+        before = np.searchsorted(gnss_s, capture_s, side="right")  # positions captured up to each frame
+        last = np.full(capture_s.shape, -np.inf)
+        last[before > 0] = gnss_s[before[before > 0] - 1]
+        budget = np.where(capture_s - last > GNSS_PRESENT_S, self.budget_denied_s, self.budget_s)
+        return dpr_schedule(capture_s, budget, self.latency_s, self.power_w, self.load_s, policy=self.policy)

@@ -1,0 +1,103 @@
+"""The DPR model: partial bitstream sizes, the Sel_NeuronMode policy, and one core's schedule of frames."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from harness.hw.dpr import (
+    DprCore,
+    dpr_schedule,
+    partial_bitstream_bytes,
+    select_architecture,
+)
+
+LATENCY = {"N1": 0.8, "N3": 0.5}  # classifier seconds per frame
+POWER = {"N1": 0.007, "N3": 0.009}  # W: N1 the lower power, N3 the faster (the paper's Option A)
+LOAD = {"N1": 0.1, "N3": 0.2}  # s to load each partial bitstream
+
+
+def test_partial_bitstreams_are_the_regions_share_of_the_device_or_the_papers() -> None:
+    full = 32_364_512 / 8  # XC7Z020 bitstream, bytes
+    for arch, luts in (("N1", 924), ("N3", 927), ("N9", 955)):
+        assert partial_bitstream_bytes(arch) == round(full * luts / 53_200)
+        assert 70_000 < partial_bitstream_bytes(arch) < 73_000
+    assert [partial_bitstream_bytes(a, "paper") for a in ("N1", "N3", "N9")] == [875_000, 913_000, 831_000]
+    with pytest.raises(ValueError, match="no reconfigurable-region figures"):
+        partial_bitstream_bytes("ROM")
+    with pytest.raises(ValueError, match="unknown partial bitstream source"):
+        partial_bitstream_bytes("N1", "vivado")
+
+
+def test_policy_takes_the_lowest_power_that_fits_else_the_fastest() -> None:
+    assert select_architecture(LATENCY, POWER, 1.0) == "N1"  # both fit: the lower power
+    assert select_architecture(LATENCY, POWER, 0.6) == "N3"  # only N3 fits
+    assert select_architecture(LATENCY, POWER, 0.8) == "N1"  # a latency equal to the budget fits
+    assert select_architecture(LATENCY, POWER, 0.1) == "N3"  # none fits: the fastest
+    assert select_architecture({"N1": 1.0, "N9": 0.2}, {"N1": 0.007, "N9": 0.004}, 5.0) == "N9"  # the paper's N9
+    assert select_architecture({"N3": 0.5, "N1": 0.5}, {"N3": 0.01, "N1": 0.01}, 0.1) == "N3"  # a tie: first named
+
+
+def test_a_switch_loads_the_bitstream_before_the_frame_is_classified() -> None:
+    capture = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
+    budget = np.array([3.0, 3.0, 0.6, 0.6, 3.0, 3.0])
+    s = dpr_schedule(capture, budget, LATENCY, POWER, LOAD)
+    assert s.architecture == ["N1", "N1", "N3", "N3", "N1", "N1"]  # N1 loaded before the flight
+    np.testing.assert_allclose(s.arrival_s, [0.8, 1.8, 2.0 + 0.2 + 0.5, 3.5, 4.0 + 0.1 + 0.8, 5.8])
+    np.testing.assert_allclose(s.busy_s, [0.8, 0.8, 0.5, 0.5, 0.8, 0.8])
+    assert s.reconfigurations == 2 and s.reconfiguration_s == pytest.approx(0.3)
+    started = dpr_schedule(capture, budget, LATENCY, POWER, LOAD, initial="N3")
+    assert started.reconfigurations == 3 and started.arrival_s[0] == pytest.approx(0.1 + 0.8)
+
+
+def test_a_busy_core_drops_or_queues_frames_and_a_load_keeps_it_busy() -> None:
+    capture = np.array([0.0, 0.5, 0.9, 1.0])
+    budget = np.array([3.0, 3.0, 0.6, 0.6])
+    dropped = dpr_schedule(capture, budget, LATENCY, POWER, LOAD)
+    assert np.isnan(dropped.arrival_s[1]) and dropped.architecture[1] == "" and dropped.busy_s[1] == 0.0
+    # frame 2 (0.9 s) arrives after N1 is free (0.8 s): it switches to N3, busy until 0.9 + 0.2 + 0.5 = 1.6 s
+    assert dropped.arrival_s[2] == pytest.approx(1.6) and np.isnan(dropped.arrival_s[3])
+    queued = dpr_schedule(capture, budget, LATENCY, POWER, LOAD, policy="queue")
+    np.testing.assert_allclose(queued.arrival_s, [0.8, 1.6, 1.6 + 0.2 + 0.5, 2.3 + 0.5])
+    assert queued.architecture == ["N1", "N1", "N3", "N3"]
+    with pytest.raises(ValueError, match="busy-core policy"):
+        dpr_schedule(capture, budget, LATENCY, POWER, LOAD, policy="unlimited")
+    with pytest.raises(ValueError, match="needs a latency, a power and a load time"):
+        dpr_schedule(capture, budget, {**LATENCY, "N9": 0.1}, POWER, LOAD)
+
+
+def test_the_core_switches_to_the_denied_budget_when_gnss_positions_stop() -> None:
+    core = DprCore(LATENCY, POWER, LOAD, budget_s=3.0, budget_denied_s=0.6)
+    gnss = np.arange(0.0, 10.0, 0.2)  # 5 Hz positions until 9.8 s, then an outage
+    capture = np.array([5.0, 9.0, 10.7, 12.0, 14.0])  # 10.7 s: 0.9 s since the last position
+    s = core.schedule(capture, gnss)
+    assert s.architecture == ["N1", "N1", "N1", "N3", "N3"]
+    assert s.reconfigurations == 1
+    assert core.schedule(np.array([10.79]), gnss).architecture == ["N1"]  # within a second of 9.8 s
+    assert core.schedule(np.array([10.81]), gnss).architecture == ["N3"]
+    assert core.schedule(capture, np.array([])).architecture == ["N3"] * 5  # no GNSS at all
+
+
+def test_the_dpr_detector_refuses_architectures_that_classify_differently(monkeypatch: pytest.MonkeyPatch) -> None:
+    from harness.errors import HarnessError
+    from harness.vision.edges import rtl
+    from harness.vision.edges.base import WindowDetector
+    from harness.vision.svr import load_model
+    from harness.vision.windows import all_patterns
+
+    def fake(arch, model):  # N3 flips one window's decision
+        def classify(windows: np.ndarray) -> np.ndarray:
+            out = (windows.sum(axis=1) % 2).astype(np.uint8)
+            if arch.id == "N3":
+                out[(windows == all_patterns()[7]).all(axis=1)] ^= 1
+            return out
+
+        return WindowDetector(rtl.detector_name(arch), classify)
+
+    monkeypatch.setattr(rtl, "rtl_detector", fake)
+    with pytest.raises(HarnessError, match="N3 and N1 classify the 512 windows differently"):
+        rtl.dpr_detector(load_model())
+    monkeypatch.setattr(rtl, "rtl_detector", lambda arch, model: fake(rtl.ARCHITECTURES["N1"], model))
+    detector = rtl.dpr_detector(load_model())
+    assert detector.name == "rtl-dpr"
+    assert np.array_equal(detector.classify(all_patterns()), all_patterns().sum(axis=1) % 2)
