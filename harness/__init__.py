@@ -9,6 +9,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+from harness import simd as _simd  # first of all: numpy, OpenCV and OpenBLAS read its switches as they load
+
+_simd.warn_if_pinned_too_late()
+_simd.pin_simd()
+
 __version__ = "0.1.0"
 __all__ = ["RunResult", "__version__", "run"]
 
