@@ -52,10 +52,12 @@ def pin_simd(environ: dict[str, str] | None = None, machine: str | None = None) 
     env = os.environ if environ is None else environ
     if (machine or platform.machine()).lower() not in ("x86_64", "amd64"):
         return {}
+    flags = _cpu_flags()
     wanted = {
         "NPY_DISABLE_CPU_FEATURES": _NUMPY_ABOVE_V3,
-        "OPENBLAS_CORETYPE": _OPENBLAS_CORE,
-        "OPENCV_CPU_DISABLE": opencv_features_to_disable(_cpu_flags()),
+        # Haswell kernels on a CPU without AVX2 + FMA would be illegal instructions: leave OpenBLAS its choice
+        "OPENBLAS_CORETYPE": _OPENBLAS_CORE if {"avx2", "fma"} <= flags else "",
+        "OPENCV_CPU_DISABLE": opencv_features_to_disable(flags),
     }
     chosen = {key: value for key, value in wanted.items() if value and key not in env}
     env.update(chosen)

@@ -30,12 +30,15 @@ def test_opencv_is_asked_to_disable_only_what_the_cpu_has() -> None:
 def test_pins_on_x86_64_keep_what_the_user_set_and_leave_other_machines_alone(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(simd, "_cpu_flags", lambda: {"avx512bw"})
+    monkeypatch.setattr(simd, "_cpu_flags", lambda: {"avx2", "fma", "avx512bw"})
     env: dict[str, str] = {"OPENBLAS_CORETYPE": "SkylakeX"}
     chosen = simd.pin_simd(env, machine="x86_64")
     assert chosen == {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR", "OPENCV_CPU_DISABLE": "AVX512-SKX"}
     assert env["OPENBLAS_CORETYPE"] == "SkylakeX"  # the user's own choice stays
     assert simd.pin_simd(env, machine="x86_64") == {}  # all set now
+    assert simd.pin_simd({}, machine="x86_64")["OPENBLAS_CORETYPE"] == "Haswell"
+    monkeypatch.setattr(simd, "_cpu_flags", lambda: {"sse4_2", "avx"})  # no AVX2: Haswell kernels would crash
+    assert simd.pin_simd({}, machine="x86_64") == {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
     arm: dict[str, str] = {}
     assert simd.pin_simd(arm, machine="aarch64") == {} and arm == {}
 
