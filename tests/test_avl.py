@@ -14,7 +14,7 @@ from harness.geo.synthetic import SyntheticTileSpec, write_synthetic_pair
 from harness.geo.tile import MapTile
 from harness.rng import generator
 from harness.scenario import CameraConfig
-from harness.sensors.camera import CameraRenderer, rotation_body_to_ned
+from harness.sensors.camera import CameraModel, CameraRenderer, rotation_body_to_ned
 from harness.vision.avl import MAX_EDGE_RAYS, AvlConfig, AvlPipeline, MatchingGrid, decimate, orthorectify
 from harness.vision.edges import make_detector
 from harness.vision.matching import MatchConfig
@@ -25,16 +25,23 @@ TOL_PX = 2.0
 
 
 @pytest.fixture(scope="module")
-def world(tmp_path_factory: pytest.TempPathFactory):
+def tile_and_grid(tmp_path_factory: pytest.TempPathFactory):
     folder = tmp_path_factory.mktemp("avl")
     spec = SyntheticTileSpec(math.radians(-23.2), math.radians(-45.9), 0.5, (2048, 2048), 11)
     write_synthetic_pair(spec, folder / "map.tif", folder / "season.tif")
     tile = MapTile.open(folder / "map.tif")
     enu = EnuFrame(*tile.center_latlon)
-    renderer = CameraRenderer(CameraConfig(), tile, tile, enu, generator(11, "camera.noise"))
-    grid = MatchingGrid.for_camera(tile, renderer.model, ALT)
-    yield tile, enu, renderer, grid
+    yield tile, enu, MatchingGrid.for_camera(tile, CameraModel.from_config(CameraConfig()), ALT)
     tile.close()
+
+
+@pytest.fixture
+def world(tile_and_grid):
+    """The tile, its ENU frame, a camera and the matching grid. The camera is new in every test: its
+    noise stream and auto exposure carry over from frame to frame, so a shared one would make a test's
+    frames depend on which tests its pytest-xdist worker happened to run before it."""
+    tile, enu, grid = tile_and_grid
+    return tile, enu, CameraRenderer(CameraConfig(), tile, tile, enu, generator(11, "camera.noise")), grid
 
 
 def _pose(enu: EnuFrame, east: float, north: float, rpy_deg=(0.0, 0.0, 30.0), alt: float = ALT) -> TrajectoryPoint:
@@ -96,9 +103,44 @@ def test_search_window_follows_the_predicted_uncertainty(world) -> None:
     loose = pipeline.process(frame, truth, 40.0, keep_arrays=True)
     assert tight.surface is not None and loose.surface is not None
     assert loose.surface.shape[0] > 3 * tight.surface.shape[0]
-    # the true position 30 m away lies outside a tight search window: no accepted wrong fix
-    far = pipeline.process(frame, _pose(enu, SPOTS[1][0] + 30.0, SPOTS[1][1]), 5.0)
-    assert not far.accepted or _error_px(world, far, truth) < TOL_PX
+    # from a prior 30 m off, a tight window cannot reach the true position; a window as wide as the
+    # predicted uncertainty says it should be finds it
+    far = _pose(enu, SPOTS[1][0] + 30.0, SPOTS[1][1])
+    unreachable = pipeline.process(frame, far, 5.0)
+    assert not (unreachable.accepted and _error_px(world, unreachable, truth) < TOL_PX)
+    found = pipeline.process(frame, far, 15.0)
+    assert found.accepted, found.reason
+    assert _error_px(world, found, truth) < TOL_PX
+
+
+@pytest.mark.parametrize("detector", ["canny", "sobel"])
+def test_windows_without_the_true_position_rarely_give_an_accepted_fix(world, detector: str) -> None:
+    """Priors 25 to 45 m off with a 5 m uncertainty: the window holds no true match, so every accepted
+    fix is wrong. One surface's gates cannot refuse them all (a peak of noise can stand out; the
+    fix-to-fix and solution-separation checks of harness.vision.integrity are the next guard), but
+    they must refuse nearly all. Measured on an AMD EPYC (session 17): Canny 0 and Sobel 2 of 96,
+    and 47 and 46 without the weak-peak and ambiguity gates. (A single such prior is no test: with
+    the camera once shared by the module, one 30 m off scored peak ratios 1.01 to 1.17 here
+    depending on how many frames the camera had rendered before, and above 1.2, an accepted fix
+    28 m wrong, on the CI run.)"""
+    tile, enu, renderer, grid = world
+
+    def wrong_accepted(config: MatchConfig) -> int:
+        d = make_detector(detector)
+        pipeline = AvlPipeline(d, grid.segment(d), tile, enu, renderer.model, AvlConfig(match=config))
+        wrong = 0
+        for i, spot in enumerate(SPOTS):
+            truth = _pose(enu, *spot)
+            frame = renderer.render(i, truth)
+            for bearing in np.arange(8) * math.pi / 4:
+                for distance in (25.0, 30.0, 35.0, 45.0):
+                    prior = _pose(enu, spot[0] + distance * math.cos(bearing), spot[1] + distance * math.sin(bearing))
+                    fix = pipeline.process(frame, prior, 5.0)
+                    wrong += fix.accepted and _error_px(world, fix, truth) > TOL_PX
+        return wrong
+
+    assert wrong_accepted(MatchConfig()) <= 5
+    assert wrong_accepted(MatchConfig(min_peak=1e-3, min_peak_ratio=1.0001)) >= 30
 
 
 def test_banked_frame_is_accurate_after_orthorectification_or_rejected(world) -> None:
