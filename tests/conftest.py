@@ -11,6 +11,8 @@ import pytest
 import rasterio
 from affine import Affine
 
+from harness import simd
+
 REPO = Path(__file__).resolve().parent.parent
 
 WriteTiff = Callable[..., Path]
@@ -80,3 +82,28 @@ def pytest_make_collect_report(collector: pytest.Collector):  # type: ignore[no-
     reason = _hardware_skip(report)
     if reason is not None:
         _fail(report, reason)
+
+
+def pytest_terminal_summary(terminalreporter) -> None:  # type: ignore[no-untyped-def]
+    """One line on the CPU and the kernels in use, at the end where a CI log's tail shows it: results
+    that differ between two machines are read against it (harness/simd.py)."""
+    import platform
+
+    from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
+
+    model = next(
+        (line.split(":", 1)[1].strip() for line in _cpuinfo_lines() if line.startswith("model name")), "unknown"
+    )
+    flags = simd._cpu_flags()
+    numpy_top = [t for t in __cpu_dispatch__ if __cpu_features__.get(t)] or ["baseline"]
+    terminalreporter.write_line(
+        f"machine: {model} ({platform.machine()}), AVX-512 {'yes' if 'avx512f' in flags else 'no'}; "
+        f"numpy's highest kernels {numpy_top[-1]}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}"
+    )
+
+
+def _cpuinfo_lines() -> list[str]:
+    try:
+        return Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError:
+        return []

@@ -69,3 +69,18 @@ def test_importing_harness_first_pins_numpy_and_every_openblas() -> None:
     assert seen["env"] == {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR", "OPENBLAS_CORETYPE": "Haswell"}
     assert seen["blas"] and set(seen["blas"]) == {"Haswell"}  # numpy's OpenBLAS and OpenCV's own
     assert "OPENCV: Trying to disable" not in out.stderr
+
+
+@pytest.mark.skipif(sys.platform != "linux" or simd.platform.machine() != "x86_64", reason="x86-64 Linux only")
+def test_the_test_process_itself_runs_pinned() -> None:
+    """pytest-randomly imports numpy before any conftest; ``-p harness`` (pyproject's addopts) loads the
+    harness earlier still, so in-process tests take the kernels every harness command takes. On an
+    AVX-512 machine this fails without it (numpy's X86_V4 on, its OpenBLAS SkylakeX); on an AVX2
+    machine those are off anyway."""
+    import cv2  # noqa: F401  (its bundled OpenBLAS is one of the libraries pinned)
+    import threadpoolctl
+    from numpy._core._multiarray_umath import __cpu_features__
+
+    assert not __cpu_features__["X86_V4"]
+    blas = {i.get("architecture") for i in threadpoolctl.threadpool_info() if i["internal_api"] == "openblas"}
+    assert blas == {"Haswell"}
