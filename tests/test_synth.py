@@ -218,7 +218,7 @@ def test_restore_pmux_defaults_from_the_vhdl_netlist() -> None:
         restore_pmux_defaults(PMUX_VERILOG, "")
 
 
-def _fake_report(arch: str, luts: int, dsp48: int = 0, top: str | None = None) -> AreaReport:
+def _fake_report(arch: str, luts: int, dsp48: int = 0, top: str | None = None, dsp: bool = True) -> AreaReport:
     return AreaReport(
         arch=arch,
         top=top or ARCHITECTURES[arch].hdl_toplevel,
@@ -240,6 +240,7 @@ def _fake_report(arch: str, luts: int, dsp48: int = 0, top: str | None = None) -
         pmux_defaults_restored=0,
         cell_delay_ps=2500,
         critical_path=["FDRE.C->Q", "LUT2.I0->O", "FDRE.D"],
+        dsp=dsp,
     )
 
 
@@ -288,6 +289,40 @@ def test_literal_rows_have_their_own_cycles_and_goal_lines() -> None:
     assert "- N3: 161 LUTs < the paper's 2865: met" in page
     assert "- N3 (svm_literal): 675 LUTs < the paper's 2865: met" in page
     assert "paper-literal datapath's netlists are not simulated" in page
+
+
+def test_the_no_dsp_rows_are_labelled_and_compared_by_growth() -> None:
+    """The page reads the growth N1 -> N9 of each family with and without DSPs against the paper's 8.6x
+    and says which variant of the literal datapath grows like it (here: the one without)."""
+    reports = [
+        _fake_report("N1", 600, 3, top=LITERAL_TOP),
+        _fake_report("N9", 1000, 19, top=LITERAL_TOP),
+        _fake_report("N1", 2000, top=LITERAL_TOP, dsp=False),
+        _fake_report("N9", 14000, top=LITERAL_TOP, dsp=False),
+    ]
+    table = area_table(reports, n_sv=58)
+    assert [row[0] for row in table.rows] == [
+        "N1 (svm_literal)",
+        "N9 (svm_literal)",
+        "N1 (svm_literal, no DSP)",
+        "N9 (svm_literal, no DSP)",
+    ]
+    page = area_markdown(reports, table)
+    assert "its LUTs grow 8.6x" in page
+    assert "- svm_literal, DSPs allowed: 600 -> 1000 LUTs, 1.7x" in page
+    assert "- svm_literal, no DSP: 2000 -> 14000 LUTs, 7.0x" in page
+    assert "grows most like the paper's without DSPs" in page
+    flat = [*reports[:3], _fake_report("N9", 2100, top=LITERAL_TOP, dsp=False)]
+    assert "grows most like the paper's with DSPs." in area_markdown(flat, area_table(flat, n_sv=58))
+
+
+@needs_tools
+def test_no_dsp_synthesis_builds_the_multiply_from_luts() -> None:
+    with_dsp, without = synthesize("N1"), synthesize("N1", dsp=False)
+    assert with_dsp.dsp48 == 1 and without.dsp48 == 0
+    assert without.luts > with_dsp.luts + 200  # a 17 x 17 multiply in fabric
+    assert without.key != with_dsp.key and "-nodsp" in without.yosys_script and "-nodsp" not in with_dsp.yosys_script
+    assert not without.dsp and AreaReport.from_json(without.to_json()) == without
 
 
 def test_area_report_json_round_trip() -> None:

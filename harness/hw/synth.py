@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 import shutil
 import subprocess
@@ -137,6 +138,7 @@ class AreaReport:
     cell_delay_ps: int  # Yosys sta: the longest path over cell delays and setup times, no routing, ps
     critical_path: list[str]  # that path's cell pins, from its start to its end (e.g. "FDRE.C->Q")
     warnings: list[str] = field(default_factory=list)  # Yosys warnings (the first few)
+    dsp: bool = True  # DSP48 allowed; False: synth_xilinx -nodsp, every multiplier in LUTs and carry chains
     ghdl_s: float = 0.0
     yosys_s: float = 0.0
     key: str = ""
@@ -225,9 +227,9 @@ def tool_versions() -> tuple[str, str]:
     return ghdl, yosys
 
 
-def _yosys_script(top: str) -> str:
+def _yosys_script(top: str, dsp: bool = True) -> str:
     return (
-        f"read_verilog design.v; synth_xilinx -family {YOSYS_FAMILY} -flatten -top {top}; "
+        f"read_verilog design.v; synth_xilinx -family {YOSYS_FAMILY} -flatten{'' if dsp else ' -nodsp'} -top {top}; "
         "tee -q -o stat.txt stat; write_verilog -noattr netlist.v"
     )
 
@@ -405,12 +407,12 @@ def _package_model_hash() -> str:
     return found.group(1) if found else "unknown"
 
 
-def _cache_key(spec: Architecture, top: str, generics: Mapping[str, str], versions: tuple[str, str]) -> str:
+def _cache_key(spec: Architecture, top: str, generics: Mapping[str, str], versions: tuple[str, str], dsp: bool) -> str:
     h = hashlib.sha256()
     for path in [FILES_LIST, *hdl_sources()]:
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    scripts = [_yosys_script(top), _sta_script(top, "netlist.v", Path("cells_sim.v"))]  # paths are the machine's
+    scripts = [_yosys_script(top, dsp), _sta_script(top, "netlist.v", Path("cells_sim.v"))]  # paths are the machine's
     h.update(json.dumps([_CACHE_FORMAT, spec.id, top, sorted(generics.items()), *versions, *scripts]).encode())
     return h.hexdigest()[:16]
 
@@ -444,6 +446,7 @@ def _report(
     times: tuple[float, float],
     key: str,
     sta: tuple[int, list[str]],
+    dsp: bool,
 ) -> AreaReport:
     return AreaReport(
         arch=spec.id,
@@ -462,7 +465,7 @@ def _report(
         cells=dict(sorted(cells.items())),
         ghdl_version=versions[0],
         yosys_version=versions[1],
-        yosys_script=_yosys_script(top),
+        yosys_script=_yosys_script(top, dsp),
         pmux_defaults_restored=patched,
         cell_delay_ps=sta[0],
         critical_path=sta[1],
@@ -470,6 +473,7 @@ def _report(
         ghdl_s=round(times[0], 3),
         yosys_s=round(times[1], 3),
         key=key,
+        dsp=dsp,
     )
 
 
@@ -479,11 +483,13 @@ def synthesize(
     top: str | None = None,
     generics: Mapping[str, int | bool] | None = None,
     use_cache: bool = True,
+    dsp: bool = True,
 ) -> AreaReport:
     """Synthesise architecture ``arch`` (N1, N3, N9, ROM) for Xilinx 7-series and count its cells (cached).
 
     ``top`` defaults to the architecture's entity (``svm_core`` or ``svm_rom``); ``edge_stream``
-    works too. ``generics`` add to or override :func:`default_generics`. Raises
+    works too. ``generics`` add to or override :func:`default_generics`. ``dsp=False`` forbids DSP48
+    cells (``synth_xilinx -nodsp``): every multiplier becomes LUTs and carry chains. Raises
     :class:`SynthError` (a :class:`~harness.errors.HarnessError`) when GHDL or Yosys is missing
     or fails, e.g. on an illegal ``NEURONS``; the message ends with the tail of the tool's output.
     """
@@ -493,7 +499,7 @@ def synthesize(
     generic_text = {name: _generic_value(value) for name, value in chosen.items()}
     ghdl, yosys = _require("ghdl"), _require("yosys")
     versions = tool_versions()
-    key = _cache_key(spec, unit, generic_text, versions)
+    key = _cache_key(spec, unit, generic_text, versions, dsp)
     cached = _report_path(spec.id, unit, key)
     if use_cache and cached.is_file():
         try:
@@ -514,7 +520,8 @@ def synthesize(
         (work / "design.v").write_text(verilog, encoding="utf-8")
         ghdl_s = time.perf_counter() - start
         start = time.perf_counter()
-        done = _run([yosys, "-q", "-l", "yosys.log", "-p", _yosys_script(unit)], f"Yosys synth_xilinx of {unit}", work)
+        script = _yosys_script(unit, dsp)
+        done = _run([yosys, "-q", "-l", "yosys.log", "-p", script], f"Yosys synth_xilinx of {unit}", work)
         cells = parse_stat((work / "stat.txt").read_text(encoding="utf-8"))
         sta = static_timing(work / "netlist.v", unit)
         yosys_s = time.perf_counter() - start
@@ -522,7 +529,17 @@ def synthesize(
         log = (work / "yosys.log").read_text(encoding="utf-8", errors="replace")
         warnings = [line.strip() for line in (log + done.stderr).splitlines() if line.startswith("Warning:")]
     report = _report(
-        spec, unit, generic_text, cells, versions, patched, list(dict.fromkeys(warnings)), (ghdl_s, yosys_s), key, sta
+        spec,
+        unit,
+        generic_text,
+        cells,
+        versions,
+        patched,
+        list(dict.fromkeys(warnings)),
+        (ghdl_s, yosys_s),
+        key,
+        sta,
+        dsp,
     )
     write_json_atomic(cached, report.to_json())
     return report
@@ -532,11 +549,11 @@ LITERAL_TOP = "svm_literal"  # the paper-literal datapath (18-bit subtract and s
 DEFAULT_MAX_SV = 128  # svm_literal's default: support vectors its memories hold
 
 
-def literal_area(arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = True) -> AreaReport:
+def literal_area(arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = True, dsp: bool = True) -> AreaReport:
     """Yosys cell counts of the paper-literal datapath ``svm_literal`` with the neurons of ``arch``
     (N1, N3 or N9) and memories for ``max_sv`` support vectors, through :func:`synthesize` (same flow
     and cache). The model lives in on-chip memories written at run time, so the area does not depend
-    on the trained model, only on ``NEURONS`` and ``MAX_SV``.
+    on the trained model, only on ``NEURONS`` and ``MAX_SV``. ``dsp`` as in :func:`synthesize`.
 
     Raises :class:`SynthError` for the ROM (it has no neurons) or when a tool fails.
     """
@@ -544,7 +561,11 @@ def literal_area(arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = T
     if not spec.neurons:
         raise SynthError(f"{spec.id} has no neurons: the literal datapath comes as N1, N3 or N9")
     return synthesize(
-        spec.id, top=LITERAL_TOP, generics={"NEURONS": spec.neurons, "MAX_SV": max_sv}, use_cache=use_cache
+        spec.id,
+        top=LITERAL_TOP,
+        generics={"NEURONS": spec.neurons, "MAX_SV": max_sv},
+        use_cache=use_cache,
+        dsp=dsp,
     )
 
 
@@ -794,9 +815,11 @@ def area_table(reports: Sequence[AreaReport], n_sv: int | None = None) -> Table:
 
 
 def _label(report: AreaReport) -> str:
-    """The architecture, with the top level when it is not the architecture's own (``N1 (svm_literal)``)."""
-    own = ARCHITECTURES[report.arch].hdl_toplevel
-    return report.arch if report.top == own else f"{report.arch} ({report.top})"
+    """The architecture, with the top level when it is not the architecture's own and "no DSP" when
+    multipliers were forced into LUTs (``N1 (svm_literal, no DSP)``)."""
+    notes = [report.top] if report.top != ARCHITECTURES[report.arch].hdl_toplevel else []
+    notes += [] if report.dsp else ["no DSP"]
+    return f"{report.arch} ({', '.join(notes)})" if notes else report.arch
 
 
 def _goals(reports: Sequence[AreaReport]) -> list[str]:
@@ -810,6 +833,42 @@ def _goals(reports: Sequence[AreaReport]) -> list[str]:
             verdict = "met" if r.luts < ROM_LUT_GOAL and r.dsp48 == 0 else "NOT met"
             lines.append(f"- ROM: {r.luts} LUTs < {ROM_LUT_GOAL} (and no DSP48): {verdict}")
     return lines
+
+
+def _dsp_comparison(reports: Sequence[AreaReport]) -> str:
+    """What the rows with and without DSP48 say about the paper's LUT figures: the growth from N1 to N9
+    of each family and variant beside the paper's, read from ``reports``."""
+    luts = {(r.top, r.dsp, r.arch): r.luts for r in reports}
+    paper_growth = PAPER_AREA["N9"][0] / PAPER_AREA["N1"][0]
+    lines = [
+        'Yosys maps each multiplier to DSP48 cells unless `-nodsp` forbids them (the rows marked "no DSP"): '
+        "then the squares and the alpha multiply (with the additions a DSP48 would have absorbed) are built "
+        "from LUTs and carry chains. The paper reports no DSP or BRAM figures. "
+        f"From N1 to N9 its LUTs grow {paper_growth:.1f}x; ours:\n"
+    ]
+    growths = {}
+    for top in dict.fromkeys(r.top for r in reports if r.arch in ("N1", "N9")):
+        for dsp in (True, False):
+            n1, n9 = luts.get((top, dsp, "N1")), luts.get((top, dsp, "N9"))
+            if n1 and n9:
+                growths[(top, dsp)] = n9 / n1
+                lines.append(
+                    f"- {top}, {'DSPs allowed' if dsp else 'no DSP'}: {n1} -> {n9} LUTs, {n9 / n1:.1f}x "
+                    f"(N1 {_ratio(n1, PAPER_AREA['N1'][0])}, N9 {_ratio(n9, PAPER_AREA['N9'][0])} of the paper's)"
+                )
+    if (LITERAL_TOP, True) in growths and (LITERAL_TOP, False) in growths:
+        closer = min((True, False), key=lambda dsp: abs(math.log(growths[(LITERAL_TOP, dsp)] / paper_growth)))
+        lines.append(
+            f"\nThe paper-literal datapath grows most like the paper's {'with' if closer else 'without'} DSPs"
+            + (
+                ": the paper's figures look like a design whose squarers and multipliers are LUTs, not DSP48s, so "
+                "its LUT counts are to be compared with the no-DSP rows. The binary datapath barely grows either "
+                "way: its squares are XORs, its adder a popcount."
+                if not closer
+                else "."
+            )
+        )
+    return "\n".join(lines)
 
 
 def netlist_summary(check: NetlistCheck, n_sv: int | None = None) -> str:
@@ -840,7 +899,8 @@ def area_markdown(
     first = reports[0] if reports else None
     versions = f"{first.ghdl_version}; {first.yosys_version}" if first else "-"
     runs = "\n".join(
-        f"- {r.arch} ({r.top}, {', '.join(f'{k}={v}' for k, v in sorted(r.generics.items())) or 'no generics'}): "
+        f"- {r.arch} ({r.top}, {', '.join(f'{k}={v}' for k, v in sorted(r.generics.items())) or 'no generics'}"
+        f"{'' if r.dsp else ', -nodsp'}): "
         "cells: "
         + ", ".join(f"{c} {n}" for c, n in r.cells.items())
         + f"; critical path {r.cell_delay_ps} ps: "
@@ -893,6 +953,7 @@ def area_markdown(
         "paper. The critical path of each design is listed under Runs.\n\n"
         f"Tools: {versions}. Model {first.model_hash if first else '-'}. {versions_note()}\n\n"
         f"{table.to_markdown()}\n"
+        "## With DSPs or multipliers in LUTs\n\n" + _dsp_comparison(reports) + "\n\n"
         "## Goals\n\n" + "\n".join(_goals(reports)) + "\n\n"
         "## Runs\n\n" + runs + "\n" + netlists
     )
@@ -910,13 +971,18 @@ def area_page(
     architecture's or none, so ``harness synth`` and ``harness synth --simulate`` agree."""
     report = progress or (lambda text: None)
     reports = []
-    for name in names:
-        report(f"synthesising {name}")
-        reports.append(synthesize(name, use_cache=not force))
-    for name in names:
-        if get_architecture(name).neurons:
-            report(f"synthesising {name} (paper-literal datapath)")
-            reports.append(literal_area(name, use_cache=not force))
+    for dsp in (True, False):
+        suffix = "" if dsp else ", no DSP"
+        for name in names:
+            if dsp or get_architecture(name).neurons:  # the ROM has no multiplier
+                report(f"synthesising {name}{suffix}")
+                reports.append(synthesize(name, use_cache=not force, dsp=dsp))
+    for dsp in (True, False):
+        suffix = "" if dsp else ", no DSP"
+        for name in names:
+            if get_architecture(name).neurons:
+                report(f"synthesising {name} (paper-literal datapath{suffix})")
+                reports.append(literal_area(name, use_cache=not force, dsp=dsp))
     checks = []
     for name in names:
         report(f"simulating the {name} netlist")
