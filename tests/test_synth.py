@@ -279,7 +279,7 @@ def test_area_table_and_goals_without_tools() -> None:
 
 def test_literal_rows_have_their_own_cycles_and_goal_lines() -> None:
     """The paper-literal datapath's row: n_sv * 9 / neurons + 9 cycles (not the binary core's + 6), its
-    own goal line beside the binary one, and the page says its netlist is not simulated."""
+    own goal line beside the binary one, and its netlist check read against LiteralModel."""
     reports = [_fake_report("N3", 161, 1), _fake_report("N3", 675, 7, top=LITERAL_TOP)]
     table = area_table(reports, n_sv=58)
     rows = {row[0]: dict(zip(table.columns, row, strict=True)) for row in table.rows}
@@ -288,7 +288,11 @@ def test_literal_rows_have_their_own_cycles_and_goal_lines() -> None:
     page = area_markdown(reports, table)
     assert "- N3: 161 LUTs < the paper's 2865: met" in page
     assert "- N3 (svm_literal): 675 LUTs < the paper's 2865: met" in page
-    assert "paper-literal datapath's netlists are not simulated" in page
+    assert "Not simulated yet" in page and "-nobram" not in page
+    literal = NetlistCheck("N3", LITERAL_TOP, "verilator", np.zeros(512), np.zeros(512), 183, 183, 1.0)
+    simulated = area_markdown(reports, table, [literal])
+    assert "- N3 (svm_literal, verilator): " in simulated and "(LiteralModel); cycles/window 183" in simulated
+    assert "synthesised for it with `-nobram`" in simulated
 
 
 def test_the_no_dsp_rows_are_labelled_and_compared_by_growth() -> None:
@@ -468,6 +472,27 @@ def test_netlist_is_bit_exact(arch: str, fixed: FixedPointModel) -> None:
         np.testing.assert_array_equal(check.accumulators, fixed.decision(patterns))
     else:
         assert not check.accumulators.any()  # WITH_ACC = false drives acc_o with 0
+
+
+@needs_tools
+@needs_simulator
+@pytest.mark.parametrize(
+    "arch", [pytest.param(a, marks=pytest.mark.slow) if a != "N9" else a for a in ("N1", "N3", "N9")]
+)
+def test_literal_netlist_is_bit_exact_after_the_model_is_written_through_its_port(arch: str) -> None:
+    """The paper-literal netlist (without block RAM: Yosys' RAMB models have no function) is written the
+    shipped model word by word, then gives LiteralModel's decision on every window at its cycle formula."""
+    from harness.hw import literal_model
+
+    model = load_model()
+    check = simulate_netlist(arch, literal=True)
+    assert check.top == LITERAL_TOP
+    reference = literal_model.LiteralModel.from_model(model)
+    codes = literal_model.binary_codes(all_patterns())
+    np.testing.assert_array_equal(check.accumulators, reference.decision(codes))
+    np.testing.assert_array_equal(check.decisions, reference.classify(codes))
+    expected = literal_model.cycles_per_window(len(model.dual_coef), ARCHITECTURES[arch].neurons)
+    assert check.cycles_per_window == check.latency_cycles == expected
 
 
 def test_netlist_check_json_round_trip() -> None:

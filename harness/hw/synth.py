@@ -139,6 +139,7 @@ class AreaReport:
     critical_path: list[str]  # that path's cell pins, from its start to its end (e.g. "FDRE.C->Q")
     warnings: list[str] = field(default_factory=list)  # Yosys warnings (the first few)
     dsp: bool = True  # DSP48 allowed; False: synth_xilinx -nodsp, every multiplier in LUTs and carry chains
+    block_ram: bool = True  # block RAM allowed; False: synth_xilinx -nobram, memories in LUT RAM and flip-flops
     ghdl_s: float = 0.0
     yosys_s: float = 0.0
     key: str = ""
@@ -227,9 +228,10 @@ def tool_versions() -> tuple[str, str]:
     return ghdl, yosys
 
 
-def _yosys_script(top: str, dsp: bool = True) -> str:
+def _yosys_script(top: str, dsp: bool = True, block_ram: bool = True) -> str:
+    options = ("" if dsp else " -nodsp") + ("" if block_ram else " -nobram")
     return (
-        f"read_verilog design.v; synth_xilinx -family {YOSYS_FAMILY} -flatten{'' if dsp else ' -nodsp'} -top {top}; "
+        f"read_verilog design.v; synth_xilinx -family {YOSYS_FAMILY} -flatten{options} -top {top}; "
         "tee -q -o stat.txt stat; write_verilog -noattr netlist.v"
     )
 
@@ -407,12 +409,17 @@ def _package_model_hash() -> str:
     return found.group(1) if found else "unknown"
 
 
-def _cache_key(spec: Architecture, top: str, generics: Mapping[str, str], versions: tuple[str, str], dsp: bool) -> str:
+def _cache_key(
+    spec: Architecture, top: str, generics: Mapping[str, str], versions: tuple[str, str], dsp: bool, block_ram: bool
+) -> str:
     h = hashlib.sha256()
     for path in [FILES_LIST, *hdl_sources()]:
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    scripts = [_yosys_script(top, dsp), _sta_script(top, "netlist.v", Path("cells_sim.v"))]  # paths are the machine's
+    scripts = [
+        _yosys_script(top, dsp, block_ram),
+        _sta_script(top, "netlist.v", Path("cells_sim.v")),
+    ]  # paths are the machine's
     h.update(json.dumps([_CACHE_FORMAT, spec.id, top, sorted(generics.items()), *versions, *scripts]).encode())
     return h.hexdigest()[:16]
 
@@ -447,6 +454,7 @@ def _report(
     key: str,
     sta: tuple[int, list[str]],
     dsp: bool,
+    block_ram: bool,
 ) -> AreaReport:
     return AreaReport(
         arch=spec.id,
@@ -465,7 +473,7 @@ def _report(
         cells=dict(sorted(cells.items())),
         ghdl_version=versions[0],
         yosys_version=versions[1],
-        yosys_script=_yosys_script(top, dsp),
+        yosys_script=_yosys_script(top, dsp, block_ram),
         pmux_defaults_restored=patched,
         cell_delay_ps=sta[0],
         critical_path=sta[1],
@@ -474,6 +482,7 @@ def _report(
         yosys_s=round(times[1], 3),
         key=key,
         dsp=dsp,
+        block_ram=block_ram,
     )
 
 
@@ -484,12 +493,15 @@ def synthesize(
     generics: Mapping[str, int | bool] | None = None,
     use_cache: bool = True,
     dsp: bool = True,
+    block_ram: bool = True,
 ) -> AreaReport:
     """Synthesise architecture ``arch`` (N1, N3, N9, ROM) for Xilinx 7-series and count its cells (cached).
 
     ``top`` defaults to the architecture's entity (``svm_core`` or ``svm_rom``); ``edge_stream``
     works too. ``generics`` add to or override :func:`default_generics`. ``dsp=False`` forbids DSP48
-    cells (``synth_xilinx -nodsp``): every multiplier becomes LUTs and carry chains. Raises
+    cells (``synth_xilinx -nodsp``): every multiplier becomes LUTs and carry chains; ``block_ram=False``
+    forbids block RAM (``-nobram``: memories in LUT RAM), for netlist simulation, since Yosys' RAMB18E1
+    and RAMB36E1 models hold timing only, no function. Raises
     :class:`SynthError` (a :class:`~harness.errors.HarnessError`) when GHDL or Yosys is missing
     or fails, e.g. on an illegal ``NEURONS``; the message ends with the tail of the tool's output.
     """
@@ -499,7 +511,7 @@ def synthesize(
     generic_text = {name: _generic_value(value) for name, value in chosen.items()}
     ghdl, yosys = _require("ghdl"), _require("yosys")
     versions = tool_versions()
-    key = _cache_key(spec, unit, generic_text, versions, dsp)
+    key = _cache_key(spec, unit, generic_text, versions, dsp, block_ram)
     cached = _report_path(spec.id, unit, key)
     if use_cache and cached.is_file():
         try:
@@ -520,7 +532,7 @@ def synthesize(
         (work / "design.v").write_text(verilog, encoding="utf-8")
         ghdl_s = time.perf_counter() - start
         start = time.perf_counter()
-        script = _yosys_script(unit, dsp)
+        script = _yosys_script(unit, dsp, block_ram)
         done = _run([yosys, "-q", "-l", "yosys.log", "-p", script], f"Yosys synth_xilinx of {unit}", work)
         cells = parse_stat((work / "stat.txt").read_text(encoding="utf-8"))
         sta = static_timing(work / "netlist.v", unit)
@@ -540,6 +552,7 @@ def synthesize(
         key,
         sta,
         dsp,
+        block_ram,
     )
     write_json_atomic(cached, report.to_json())
     return report
@@ -549,11 +562,13 @@ LITERAL_TOP = "svm_literal"  # the paper-literal datapath (18-bit subtract and s
 DEFAULT_MAX_SV = 128  # svm_literal's default: support vectors its memories hold
 
 
-def literal_area(arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = True, dsp: bool = True) -> AreaReport:
+def literal_area(
+    arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = True, dsp: bool = True, block_ram: bool = True
+) -> AreaReport:
     """Yosys cell counts of the paper-literal datapath ``svm_literal`` with the neurons of ``arch``
     (N1, N3 or N9) and memories for ``max_sv`` support vectors, through :func:`synthesize` (same flow
     and cache). The model lives in on-chip memories written at run time, so the area does not depend
-    on the trained model, only on ``NEURONS`` and ``MAX_SV``. ``dsp`` as in :func:`synthesize`.
+    on the trained model, only on ``NEURONS`` and ``MAX_SV``. ``dsp`` and ``block_ram`` as in :func:`synthesize`.
 
     Raises :class:`SynthError` for the ROM (it has no neurons) or when a tool fails.
     """
@@ -566,6 +581,7 @@ def literal_area(arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = T
         generics={"NEURONS": spec.neurons, "MAX_SV": max_sv},
         use_cache=use_cache,
         dsp=dsp,
+        block_ram=block_ram,
     )
 
 
@@ -597,31 +613,50 @@ class NetlistCheck:
 
 
 _N_WINDOWS = 512
+_WINDOW_BITS = 9 * literal_model.WORD_BITS  # svm_literal's window_i: nine 18-bit pixels
 _SIM_CYCLE_LIMIT = 1_000_000  # the testbench gives up after this many clock cycles
 
 
-def _testbench(top: str, acc_bits: int) -> str:
-    """A Verilog testbench offering windows 0..511 back to back; prints T (taken) and R (result) lines with cycles."""
-    state = "\n    .state_o()," if top == "svm_core" else ""
+def _testbench(top: str, acc_bits: int, writes: int = 0) -> str:
+    """A Verilog testbench offering windows 0..511 back to back; prints T (taken) and R (result) lines with cycles.
+
+    For ``svm_literal`` it first writes the model, ``writes`` words of ``model.hex`` (addr_i << 18 |
+    data_i per line), through the write port, then offers the 162-bit words of ``windows.hex``.
+    """
+    literal = top == LITERAL_TOP
+    ports = "\n    .state_o()," if top in ("svm_core", LITERAL_TOP) else ""
+    ports += "\n    .we_i(we), .addr_i(word[33:18]), .data_i(word[17:0])," if literal else ""
+    memories = (
+        f"  reg [{_WINDOW_BITS - 1}:0] windows [0:{_N_WINDOWS - 1}];\n"
+        f"  reg [33:0] model [0:{max(writes, 1) - 1}];\n"
+        '  initial begin $readmemh("windows.hex", windows); $readmemh("model.hex", model); end\n'
+        if literal
+        else ""
+    )
+    window = "windows[taken[8:0]]" if literal else "taken[8:0]"
     return f"""`timescale 1ns/1ps
 module tb;
-  reg clk = 1'b0, rst = 1'b1, valid = 1'b0;
-  reg [8:0] win = 9'd0;
+  reg clk = 1'b0, rst = 1'b1, valid = 1'b0, we = 1'b0;
+  reg [{(_WINDOW_BITS if literal else 9) - 1}:0] win = 0;
+  reg [33:0] word = 0;
   wire ready, vo, edge_bit;
   wire [{acc_bits - 1}:0] acc;
-  integer cycle = 0, taken = 0, got = 0;
-  {top} dut (
-    .clk_i(clk), .rst_i(rst), .window_i(win), .valid_i(valid),{state}
+  integer cycle = 0, taken = 0, got = 0, wrote = 0;
+{memories}  {top} dut (
+    .clk_i(clk), .rst_i(rst), .window_i(win), .valid_i(valid),{ports}
     .ready_o(ready), .valid_o(vo), .edge_o(edge_bit), .acc_o(acc)
   );
   always #5 clk = ~clk;
   always @(negedge clk) begin  // drive away from the sampling edge
     rst <= cycle < 3;
-    valid <= cycle >= 3 && taken < {_N_WINDOWS};
-    win <= taken[8:0];
+    we <= cycle >= 3 && wrote < {writes};
+    {"word <= model[wrote];" if literal else ""}
+    valid <= cycle >= 3 && wrote >= {writes} && taken < {_N_WINDOWS};
+    win <= {window};
   end
   always @(posedge clk) begin  // sample what the design samples at this edge
     cycle <= cycle + 1;
+    if (we && ready && !rst) wrote <= wrote + 1;
     if (valid && ready && !rst) begin
       $display("T %0d %0d", taken, cycle);
       taken <= taken + 1;
@@ -638,6 +673,19 @@ module tb;
   end
 endmodule
 """
+
+
+def _literal_inputs(work: Path, max_sv: int) -> int:
+    """Write ``model.hex`` (the shipped model's words for a core of ``max_sv`` support vectors) and
+    ``windows.hex`` (the 512 binary windows as Q2.16 pixels) into ``work``; return the number of words."""
+    from harness.vision.svr import load_model
+    from harness.vision.windows import all_patterns
+
+    words = literal_model.LiteralModel.from_model(load_model()).writes(max_sv)
+    (work / "model.hex").write_text("".join(f"{a << 18 | d:09x}\n" for a, d in words), encoding="utf-8")
+    windows = literal_model.window_words(literal_model.binary_codes(all_patterns()))
+    (work / "windows.hex").write_text("".join(f"{w:041x}\n" for w in windows), encoding="utf-8")
+    return len(words)
 
 
 def _cell_models() -> Path:
@@ -675,10 +723,18 @@ def _check_from_json(data: Mapping[str, Any]) -> NetlistCheck:
     return NetlistCheck(**fields)
 
 
-def cached_netlist_check(arch: str) -> NetlistCheck | None:
-    """The netlist simulation of ``arch``'s current synthesis (same cache key) from an earlier
-    ``simulate_netlist``, Verilator's first, or None when there is none."""
-    report = synthesize(arch)
+def _design(arch: str, literal: bool, use_cache: bool = True) -> AreaReport:
+    """The synthesis (cached) of ``arch``'s own design, or the one of its paper-literal datapath that netlist
+    simulation can run: without block RAM, whose Yosys models have no function."""
+    if literal:
+        return literal_area(arch, block_ram=False, use_cache=use_cache)
+    return synthesize(arch, use_cache=use_cache)
+
+
+def cached_netlist_check(arch: str, *, literal: bool = False) -> NetlistCheck | None:
+    """The netlist simulation of ``arch``'s current synthesis (same cache key; ``literal``: of its
+    paper-literal datapath) from an earlier ``simulate_netlist``, Verilator's first, or None when there is none."""
+    report = _design(arch, literal)
     for simulator in _SIMULATORS:
         path = _check_path(report, simulator)
         if path.is_file():
@@ -686,15 +742,18 @@ def cached_netlist_check(arch: str) -> NetlistCheck | None:
     return None
 
 
-def simulate_netlist(arch: str, *, simulator: str | None = None, use_cache: bool = True) -> NetlistCheck:
-    """Simulate the synthesised netlist of ``arch`` (its default top) on all 512 windows with Verilator or Icarus.
+def simulate_netlist(
+    arch: str, *, simulator: str | None = None, use_cache: bool = True, literal: bool = False
+) -> NetlistCheck:
+    """Simulate the synthesised netlist of ``arch`` (its default top, or with ``literal`` its paper-literal
+    datapath, the shipped model written through its port first) on all 512 windows with Verilator or Icarus.
 
     ``simulator`` is ``"verilator"`` or ``"iverilog"``; by default Verilator when it is on PATH
     (it compiles in seconds and runs N#1 in under one), else Icarus Verilog (minutes for N#1).
     The result is cached beside the synthesis report (same key), so ``harness synth`` without
     ``--simulate`` still shows it.
     """
-    report = synthesize(arch)
+    report = _design(arch, literal)
     chosen = simulator or ("verilator" if shutil.which("verilator") else "iverilog")
     if chosen not in _SIMULATORS:
         raise SynthError(f"unknown netlist simulator {chosen!r}; use verilator or iverilog")
@@ -710,10 +769,11 @@ def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
     """Compile and run the netlist testbench of ``report``'s design with ``chosen``."""
     arch = report.arch
     netlist = _netlist_path(report.arch, report.top, report.key)
+    literal = report.top == LITERAL_TOP
     if not netlist.is_file():
-        report = synthesize(arch, use_cache=False)
-    if report.top not in ("svm_core", "svm_rom"):
-        raise SynthError(f"netlist simulation drives svm_core or svm_rom, not {report.top}")
+        report = _design(arch, literal, use_cache=False)
+    if report.top not in ("svm_core", "svm_rom", LITERAL_TOP):
+        raise SynthError(f"netlist simulation drives svm_core, svm_rom or {LITERAL_TOP}, not {report.top}")
     tool = _require(chosen)
     text = netlist.read_text(encoding="utf-8")
     width = re.search(r"output (?:signed )?\[(\d+):0\] acc_o;", text)
@@ -721,7 +781,8 @@ def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
         raise SynthError(f"{netlist}: no acc_o output")
     with tempfile.TemporaryDirectory(prefix=f"sim-{report.arch}-", dir=_synth_folder()) as tmp:
         work = Path(tmp)
-        (work / "tb.v").write_text(_testbench(report.top, int(width.group(1)) + 1), encoding="utf-8")
+        writes = _literal_inputs(work, int(report.generics["MAX_SV"])) if literal else 0
+        (work / "tb.v").write_text(_testbench(report.top, int(width.group(1)) + 1, writes), encoding="utf-8")
         sources = ["tb.v", str(netlist), str(_cell_models())]
         start = time.perf_counter()
         if chosen == "verilator":
@@ -872,22 +933,28 @@ def _dsp_comparison(reports: Sequence[AreaReport]) -> str:
 
 
 def netlist_summary(check: NetlistCheck, n_sv: int | None = None) -> str:
-    """One line: how the netlist simulation agrees with the bit-true fixed-point model and the cycle formula."""
+    """One line: how the netlist simulation agrees with the design's bit-true model and its cycle formula."""
     from harness.vision.fixedpoint import FixedPointModel
     from harness.vision.svr import load_model
     from harness.vision.windows import all_patterns
 
     model = load_model()
-    fixed = FixedPointModel.from_model(model)
     patterns = all_patterns()
-    edges = int(np.sum(check.decisions == fixed.classify(patterns)))
+    n_sv = n_sv if n_sv is not None else len(model.dual_coef)
+    reference: FixedPointModel | literal_model.LiteralModel = FixedPointModel.from_model(model)
+    expected = ARCHITECTURES[check.arch].cycles_per_window(n_sv)
+    if check.top == LITERAL_TOP:
+        reference = literal_model.LiteralModel.from_model(model)
+        patterns = literal_model.binary_codes(patterns)
+        expected = literal_model.cycles_per_window(n_sv, ARCHITECTURES[check.arch].neurons)
+    edges = int(np.sum(check.decisions == reference.classify(patterns)))
     line = f"- {check.arch} ({check.top}, {check.simulator}): {edges}/512 decisions"
-    if check.top == "svm_core":
-        line += f", {int(np.sum(check.accumulators == fixed.decision(patterns)))}/512 acc_o values"
-    expected = ARCHITECTURES[check.arch].cycles_per_window(n_sv if n_sv is not None else len(model.dual_coef))
+    if check.top != "svm_rom":
+        line += f", {int(np.sum(check.accumulators == reference.decision(patterns)))}/512 acc_o values"
+    name = "LiteralModel" if check.top == LITERAL_TOP else "FixedPointModel"
     return (
-        line + f" equal to the fixed-point model; cycles/window {check.cycles_per_window} (formula {expected}), "
-        f"latency {check.latency_cycles} cycles"
+        line + f" equal to the bit-true model ({name}); cycles/window {check.cycles_per_window} "
+        f"(formula {expected}), latency {check.latency_cycles} cycles"
     )
 
 
@@ -921,9 +988,12 @@ def area_markdown(
             else "Not simulated yet: `harness synth --simulate` drives each netlist through the 512 windows.\n"
         )
         + (
-            "\nThe paper-literal datapath's netlists are not simulated yet (its testbench must first write the "
-            "model through the core's write port); its RTL is checked on the 512 windows by cocotb.\n"
-            if any(r.top == LITERAL_TOP for r in reports)
+            "\nThe paper-literal datapath's netlists are written the shipped model through their write port "
+            "first (every support vector, alpha, width, the bias and the EXP table), then take the windows as "
+            "18-bit pixels. They are synthesised for it with `-nobram` (memories in LUT RAM): Yosys' "
+            "RAMB18E1 / RAMB36E1 models hold timing only, no function, so the block RAM of the rows above is "
+            "the one cell the netlist simulation does not cover. The no-DSP variants are not simulated.\n"
+            if checks and any(c.top == LITERAL_TOP for c in checks)
             else ""
         )
     )
@@ -983,11 +1053,13 @@ def area_page(
             if get_architecture(name).neurons:
                 report(f"synthesising {name} (paper-literal datapath{suffix})")
                 reports.append(literal_area(name, use_cache=not force, dsp=dsp))
+    designs = [(name, False) for name in names] + [(name, True) for name in names if get_architecture(name).neurons]
     checks = []
-    for name in names:
-        report(f"simulating the {name} netlist")
-        check = simulate_netlist(name, use_cache=not force) if simulate else cached_netlist_check(name)
-        if check is not None:
+    for name, literal in designs:
+        report(f"simulating the {name}{' (paper-literal datapath)' if literal else ''} netlist")
+        if simulate:
+            checks.append(simulate_netlist(name, use_cache=not force, literal=literal))
+        elif (check := cached_netlist_check(name, literal=literal)) is not None:
             checks.append(check)
     table = area_table(reports)
-    return table, area_markdown(reports, table, checks if len(checks) == len(names) else ())
+    return table, area_markdown(reports, table, checks if len(checks) == len(designs) else ())
