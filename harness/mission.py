@@ -365,6 +365,14 @@ def scenario_model(scenario: Scenario) -> SvrModel:
     return load_model(scenario.resolve(path)) if path is not None else load_model()
 
 
+def measured_cycles_per_window(arch: str, model: SvrModel) -> int:
+    """Clock cycles per window of architecture ``arch`` with ``model``, as the GHDL cosimulation of its
+    core on the 512 windows back to back measured them (cached with the core's decisions)."""
+    from harness.hw.cosim import characterise  # cocotb's runner: loaded only for the rtl-* pipelines
+
+    return characterise(arch, model).cycles_per_window
+
+
 def _clock_ns(scenario: Scenario, arch: Architecture, dpr: bool) -> tuple[float, str]:
     """The clock period an architecture flies at (ns; ``timing.clock_ns``, else ``timing.clock``:
     the paper's, with or without DPR, or our estimate), and a note saying which when it is ours."""
@@ -389,16 +397,16 @@ def _latency(scenario: Scenario, detector: str, camera: CameraModel) -> tuple[fl
         return timing.software_latency_s, "software (fixed)"
     clock, source = _clock_ns(scenario, arch, timing.dpr)
     dpr = timing.dpr and arch.paper_dpr_run_time_us is not None
-    windows, n_sv = frame_windows(camera), len(scenario_model(scenario).dual_coef)
-    seconds = arch.frame_latency_s(n_sv, windows, clock_ns=clock, dpr=dpr)
-    how = f"RTL {arch.id}: {arch.cycles_per_window(n_sv)} cycles x {clock:g} ns{source} x {windows} windows"
+    windows, cycles = frame_windows(camera), measured_cycles_per_window(arch.id, scenario_model(scenario))
+    seconds = arch.frame_latency_s(cycles, windows, clock_ns=clock, dpr=dpr)
+    how = f"RTL {arch.id}: {cycles} cycles x {clock:g} ns{source} x {windows} windows"
     return seconds, how + (" + DPR" if dpr else "")
 
 
 def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
     """The ``rtl-dpr`` core of the scenario's ``[dpr]`` section, and its timing model in words."""
     cfg = scenario.dpr
-    windows, n_sv = frame_windows(camera), len(scenario_model(scenario).dual_coef)
+    windows, model = frame_windows(camera), scenario_model(scenario)
     latency: dict[str, float] = {}
     power: dict[str, float] = {}
     load: dict[str, float] = {}
@@ -406,10 +414,11 @@ def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
     for name in cfg.candidates:
         arch = ARCHITECTURES[name]
         clock, source = _clock_ns(scenario, arch, dpr=True)
-        latency[name] = arch.frame_latency_s(n_sv, windows, clock_ns=clock)
+        cycles = measured_cycles_per_window(name, model)
+        latency[name] = arch.frame_latency_s(cycles, windows, clock_ns=clock)
         power[name] = float(arch.paper_power_dpr_mw or 0.0) * 1e-3
         load[name] = partial_bitstream_bytes(name, cfg.bitstream) / cfg.configuration_bytes_per_s
-        words.append(f"{name} {arch.cycles_per_window(n_sv)} x {clock:g} ns{source}")
+        words.append(f"{name} {cycles} x {clock:g} ns{source}")
     how = (
         f"DPR {' / '.join(cfg.candidates)} ({', '.join(words)} x {windows} windows): budget "
         f"{cfg.latency_budget_s:g} s, {cfg.latency_budget_denied_s:g} s without GNSS"

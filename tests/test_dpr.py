@@ -101,3 +101,28 @@ def test_the_dpr_detector_refuses_architectures_that_classify_differently(monkey
     detector = rtl.dpr_detector(load_model())
     assert detector.name == "rtl-dpr"
     assert np.array_equal(detector.classify(all_patterns()), all_patterns().sum(axis=1) % 2)
+
+
+def test_the_timing_model_takes_the_cycles_the_cosimulation_measured(monkeypatch: pytest.MonkeyPatch) -> None:
+    """_latency and the DPR core use characterise()'s measured cycles per window, not the formula:
+    a core that measured 1000 cycles flies at 1000 x clock x windows."""
+    from harness.hw import cosim
+    from harness.mission import _dpr_core, _latency
+    from harness.navigation import frame_windows
+    from harness.scenario import load_scenario
+    from harness.sensors.camera import CameraModel
+
+    def measured(arch: str, model: object = None) -> cosim.Characterisation:
+        cycles = {"N1": 1000, "N3": 400, "N9": 100, "ROM": 2}[arch]
+        z = np.zeros(512)
+        return cosim.Characterisation(arch, "m", z.astype(np.uint8), z.astype(np.int64), cycles, cycles, 0.0, True)
+
+    monkeypatch.setattr(cosim, "characterise", measured)
+    scenario = load_scenario("default")
+    camera = CameraModel.from_config(scenario.camera)
+    windows = frame_windows(camera)
+    seconds, how = _latency(scenario, "rtl-N1", camera)
+    assert seconds == pytest.approx(1000 * 100e-9 * windows) and "RTL N1: 1000 cycles x 100 ns" in how
+    core, words = _dpr_core(scenario, camera)
+    assert core.latency_s == pytest.approx({"N1": 1000 * 50e-9 * windows, "N3": 400 * 120e-9 * windows})
+    assert "N1 1000 x 50 ns" in words and "N3 400 x 120 ns" in words

@@ -13,7 +13,7 @@ from harness.eval.tables import Table
 from harness.hw.synth import synthesize
 from harness.hw.timing import ARCHITECTURES
 from harness.io.results import versions_note
-from harness.mission import MissionResult, Progress, run_mission, scenario_model
+from harness.mission import MissionResult, Progress, measured_cycles_per_window, run_mission, scenario_model
 from harness.navigation import frame_windows
 from harness.scenario import Scenario, load_scenario
 from harness.sensors.camera import CameraModel
@@ -58,33 +58,51 @@ def _architecture_rows(scenario: Scenario, result: MissionResult, suffix: str) -
     """One row per architecture, and one for the DPR core, of a mission flown with all of them."""
     by_name = {e.run.name.split("/")[0]: e for e in run_errors(result)}
     windows = frame_windows(CameraModel.from_config(scenario.camera))
-    n_sv = len(scenario_model(scenario).dual_coef)
+    model = scenario_model(scenario)
+    cycles = {name: measured_cycles_per_window(name, model) for name in ARCHITECTURES}
+    dpr = scenario.timing.dpr
     rows: list[tuple[str, ...]] = []
     for arch in ARCHITECTURES.values():
         e = by_name[detector_name(arch)]
         processed = [d for d in e.run.decisions if not d.reason.startswith("core busy")]
-        power_w = arch.paper_power_w(scenario.timing.dpr)
-        # the paper's energy per cycle (its power x its period), whatever clock the row flies at
-        frame_j = None if power_w is None else power_w * arch.frame_latency_s(n_sv, windows, dpr=scenario.timing.dpr)
+        frame_j = _paper_frame_energy_j(arch.id, cycles[arch.id], windows, dpr, with_run_time=dpr)
         energy = None if frame_j is None else [frame_j] * len(processed)
-        rows.append(
-            _row(arch.id + suffix, str(arch.cycles_per_window(n_sv)), e, e.run.latency_s, "-", energy, [arch.id])
-        )
+        rows.append(_row(arch.id + suffix, str(cycles[arch.id]), e, e.run.latency_s, "-", energy, [arch.id]))
     e = by_name[DPR_DETECTOR]
     schedule = e.run.dpr
     assert schedule is not None  # the rtl-dpr run keeps its core's schedule
     held = [a for a in schedule.architecture if a]
     candidates = scenario.dpr.candidates
-    energy = []
-    for name in held:  # at the paper's period and power with DPR
-        arch = ARCHITECTURES[name]
-        latency = arch.frame_latency_s(n_sv, windows, clock_ns=arch.clock_ns(dpr=True))
-        energy.append(float(arch.paper_power_dpr_mw or 0.0) * 1e-3 * latency)
-    cycles = " / ".join(str(ARCHITECTURES[a].cycles_per_window(n_sv)) for a in candidates)
+    # at the paper's period and power with DPR (both given for every DPR candidate)
+    energy = [_paper_frame_energy_j(name, cycles[name], windows, True, with_run_time=False) or 0.0 for name in held]
     label = f"DPR {' / '.join(candidates)}{suffix}"
     mean_busy = float(np.mean(schedule.busy_s[schedule.busy_s > 0])) if held else 0.0
-    rows.append(_row(label, cycles, e, mean_busy, str(schedule.reconfigurations), energy, candidates))
+    rows.append(
+        _row(
+            label,
+            " / ".join(str(cycles[a]) for a in candidates),
+            e,
+            mean_busy,
+            str(schedule.reconfigurations),
+            energy,
+            candidates,
+        )
+    )
     return rows
+
+
+def _paper_frame_energy_j(
+    arch: str, cycles_per_window: int, windows: int, dpr: bool, *, with_run_time: bool
+) -> float | None:
+    """Energy of one frame (J) at the paper's energy per clock cycle of ``arch`` (its power x its period,
+    with or without DPR), whatever clock the row flies at, over the frame's cycles and, ``with_run_time``,
+    the paper's DPR run time (a static design in its DPR configuration; a DPR core's reconfigurations are
+    counted apart); None where the paper gives no power."""
+    spec = ARCHITECTURES[arch]
+    power_w = spec.paper_power_w(dpr)
+    if power_w is None:
+        return None
+    return power_w * spec.frame_latency_s(cycles_per_window, windows, clock_ns=spec.clock_ns(dpr), dpr=with_run_time)
 
 
 def _row(
@@ -127,8 +145,9 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
     policy = load_scenario(scenario_ref).timing.busy_core
     page = (
         f"# Hardware architectures in the navigation loop\n\nScenario {where}. Regenerate with "
-        f"`harness hardware {scenario_ref}`. Latency = cycles per window (the formula of `harness/hw/timing.py`, "
-        "which the GHDL cosimulation tests measure exactly) x clock period x windows per camera frame; it counts "
+        f"`harness hardware {scenario_ref}`. Latency = cycles per window (measured by the GHDL cosimulation of each core on the 512 "
+        "windows back to back, `harness.hw.cosim.characterise`; the tests check it equals the formula of "
+        "`harness/hw/timing.py`) x clock period x windows per camera frame; it counts "
         "the classifier only, not orthorectification, binarisation or correlation. Each pipeline has one core "
         f'(`timing.busy_core` = "{policy}"; with "drop" a frame captured while the core is still busy with '
         'the previous one is dropped, with "queue" it waits). Area from `harness synth` (Yosys synth_xilinx, '
