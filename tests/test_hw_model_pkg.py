@@ -12,7 +12,14 @@ import numpy as np
 import pytest
 
 from harness.hw import vhdl_model
-from harness.hw.vhdl_model import MODEL_PACKAGE_PATH, hdl_sources, render_model_package, write_model_package
+from harness.hw.literal_model import LiteralModel
+from harness.hw.vhdl_model import (
+    LITERAL_PACKAGE_PATH,
+    MODEL_PACKAGE_PATH,
+    hdl_sources,
+    render_model_package,
+    write_model_package,
+)
 from harness.vision.fixedpoint import FixedPointModel
 from harness.vision.svr import DEFAULT_MODEL_PATH, load_model
 from harness.vision.windows import all_patterns
@@ -108,6 +115,18 @@ def test_a_different_model_gives_a_different_package(fixed: FixedPointModel, com
 def test_write_model_package(tmp_path: Path, committed: str) -> None:
     out = write_model_package(DEFAULT_MODEL_PATH, tmp_path / "pkg" / "svm_model_pkg.vhd")
     assert out.read_text(encoding="utf-8") == committed
+    literal = out.with_name(LITERAL_PACKAGE_PATH.name).read_text(encoding="utf-8")
+    assert literal == LITERAL_PACKAGE_PATH.read_text(encoding="utf-8"), f"{LITERAL_PACKAGE_PATH} is stale: {REGENERATE}"
+
+
+def test_literal_package_holds_the_write_port_words() -> None:
+    """svm_literal_model_pkg parses back to LiteralModel.port_words, the words the port would be written."""
+    literal = LiteralModel.from_model(load_model())
+    text = LITERAL_PACKAGE_PATH.read_text(encoding="utf-8")
+    assert f'LIT_MODEL_HASH_c : string  := "{literal.model_hash}"' in text and _scalar(text, "LIT_N_SV_c") == 58
+    for name, words in literal.port_words().items():
+        parsed = [int(v, 16) for v in re.findall(r'18x"([0-9A-F]{5})"', _body(text, f"LIT_{name.upper()}_c"))]
+        assert parsed == words, name
 
 
 def test_overflowing_decision_is_refused(fixed: FixedPointModel) -> None:

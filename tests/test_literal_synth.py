@@ -31,3 +31,14 @@ def test_literal_area(arch: str, neurons: int) -> None:
 def test_the_rom_has_no_literal_datapath() -> None:
     with pytest.raises(SynthError, match="no neurons"):
         literal_area("ROM")
+
+
+@needs_tools
+@pytest.mark.slow  # two more Yosys runs of 20 to 30 s
+def test_the_constant_model_variant_folds_into_less_logic() -> None:
+    """LOADABLE = false with memories of the model's support vectors only: fewer LUTs and flip-flops than
+    the loadable core of the same architecture, the same multipliers."""
+    loadable, constants = literal_area("N1"), literal_area("N1", loadable=False)
+    assert constants.generics == {"NEURONS": "1", "MAX_SV": "58", "LOADABLE": "false"}
+    assert constants.luts < 0.8 * loadable.luts and constants.ffs < loadable.ffs
+    assert constants.dsp48 == loadable.dsp48 == 3 and constants.latches == 0

@@ -329,6 +329,24 @@ def test_no_dsp_synthesis_builds_the_multiply_from_luts() -> None:
     assert not without.dsp and AreaReport.from_json(without.to_json()) == without
 
 
+def test_constant_model_rows_are_their_own_family() -> None:
+    """A LOADABLE = false build is labelled "constants" and compared as its own variant, not mixed with the
+    loadable rows of the same top level."""
+    constants = {"LOADABLE": "false", "MAX_SV": "58", "NEURONS": "1"}
+    reports = [
+        _fake_report("N1", 600, 3, top=LITERAL_TOP),
+        _fake_report("N9", 1000, 19, top=LITERAL_TOP),
+        replace(_fake_report("N1", 300, 3, top=LITERAL_TOP), generics=constants),
+        replace(_fake_report("N9", 900, 9, top=LITERAL_TOP), generics={**constants, "NEURONS": "9"}),
+    ]
+    table = area_table(reports, n_sv=58)
+    assert [row[0] for row in table.rows][2:] == ["N1 (svm_literal, constants)", "N9 (svm_literal, constants)"]
+    page = area_markdown(reports, table)
+    assert "- svm_literal, DSPs allowed: 600 -> 1000 LUTs" in page
+    assert "- svm_literal, constants, DSPs allowed: 300 -> 900 LUTs, 3.0x" in page
+    assert "- N1 (svm_literal, constants): 300 LUTs < the paper's 969: met" in page
+
+
 def test_area_report_json_round_trip() -> None:
     report = _fake_report("N3", 42)
     assert AreaReport.from_json(report.to_json()) == report

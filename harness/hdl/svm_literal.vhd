@@ -32,7 +32,9 @@
 --     "11" registers: offset 0..8 width factor w_k (UQ4.13 in bits 16..0); 9 bias (signed Q6.12);
 --          10 index of the last support vector, n_sv - 1 (< MAX_SV)
 --   Writes outside these ranges are ignored. A new model needs no resynthesis within these formats
---   and MAX_SV support vectors.
+--   and MAX_SV support vectors. With LOADABLE = false the core instead holds, from configuration on,
+--   the model of svm_literal_model_pkg (generated from the shipped model by harness.hw.vhdl_model,
+--   in these formats) and ignores the port: constants that synthesis folds into the logic.
 --
 -- Control: 7-state FSM, the paper's S0..S6
 --   S0 S_INIT        idle, ready_o = '1' (windows and writes); Load_Test when valid_i = '1'
@@ -132,11 +134,13 @@ use ieee.std_logic_1164.all;
 use ieee.numeric_std.all;
 
 use work.svm_literal_pkg.all;
+use work.svm_literal_model_pkg.all;
 
 entity svm_literal is
   generic (
-    NEURONS : natural  := 9;   -- neurons = dimensions per pass: 1 (N#1), 3 (N#3), 9 (N#9)
-    MAX_SV  : positive := 128  -- support vectors the memories hold, 1 .. MAX_SV_LIMIT_c
+    NEURONS  : natural  := 9;    -- neurons = dimensions per pass: 1 (N#1), 3 (N#3), 9 (N#9)
+    MAX_SV   : positive := 128;  -- support vectors the memories hold, 1 .. MAX_SV_LIMIT_c
+    LOADABLE : boolean  := true  -- false: the model of svm_literal_model_pkg, fixed; the write port is ignored
   );
   port (
     clk_i    : in  std_logic;                                         -- clock, rising edge
@@ -224,6 +228,65 @@ architecture rtl of svm_literal is
   constant BANK_OF_c : dim_map_t := dim_map_f(true);
   constant PASS_OF_c : dim_map_t := dim_map_f(false);
 
+  -- The model a core with LOADABLE = false holds from configuration on (svm_literal_model_pkg, in the
+  -- write port's word formats): word i of ``words``, zero past its end and in a loadable core.
+  function model_word_f(words : lit_word_array_t; i : natural) return word_t is
+  begin
+    if LOADABLE or i > words'high then
+      return (others => '0');
+    end if;
+    return words(i);
+  end function;
+
+  function fixed_model_fits_f return boolean is
+  begin
+    assert LOADABLE or LIT_N_SV_c <= MAX_SV
+      report "svm_literal: LOADABLE = false needs MAX_SV >= " & natural'image(LIT_N_SV_c) & " (the model's "
+        & "support vectors), got " & natural'image(MAX_SV)
+      severity failure;
+    return true;
+  end function;
+  constant FIXED_MODEL_FITS_c : boolean := fixed_model_fits_f;
+
+  function alpha_init_f return alpha_mem_t is
+    variable m : alpha_mem_t;
+  begin
+    for j in m'range loop
+      m(j) := model_word_f(LIT_ALPHA_c, j);
+    end loop;
+    return m;
+  end function;
+
+  function exp_init_f return exp_mem_t is
+    variable m : exp_mem_t;
+  begin
+    for i in m'range loop
+      m(i) := unsigned(model_word_f(LIT_EXP_c, i)(EXP_BITS_c - 1 downto 0));
+    end loop;
+    return m;
+  end function;
+
+  -- bank b: dimension p NEURONS + b of SV j at address j PASSES_c + p (as the write port puts it)
+  function bank_init_f(b : natural) return sv_bank_t is
+    variable m : sv_bank_t;
+  begin
+    for j in 0 to MAX_SV - 1 loop
+      for p in 0 to PASSES_c - 1 loop
+        m(j * PASSES_c + p) := model_word_f(LIT_SV_c, j * DIMS_c + p * NEURONS + b);
+      end loop;
+    end loop;
+    return m;
+  end function;
+
+  function width_init_f return width_array_t is
+    variable w : width_array_t(0 to DIMS_c - 1);
+  begin
+    for k in w'range loop
+      w(k) := unsigned(model_word_f(LIT_REGS_c, k)(WIDTH_BITS_c - 1 downto 0));
+    end loop;
+    return w;
+  end function;
+
   -- j * PASSES_c by shift and add (PASSES_c is 1, 3 or 9): no multiplier
   function times_passes_f(j : unsigned) return unsigned is
     variable r_v : unsigned(j'length + 3 downto 0) := resize(j, j'length + 4);
@@ -265,9 +328,9 @@ architecture rtl of svm_literal is
   signal count_mach, count_accum                             : std_logic;
 
   -- the model
-  signal width_r   : width_array_t(0 to DIMS_c - 1) := (others => (others => '0'));
-  signal bias_r    : word_t                         := (others => '0');
-  signal last_sv_r : natural range 0 to MAX_SV - 1 := 0;
+  signal width_r   : width_array_t(0 to DIMS_c - 1) := width_init_f;
+  signal bias_r    : word_t                         := model_word_f(LIT_REGS_c, REG_BIAS_c);
+  signal last_sv_r : natural range 0 to MAX_SV - 1 := to_integer(unsigned(model_word_f(LIT_REGS_c, REG_LAST_SV_c)));
 
   -- write decoding
   signal wr_en    : std_logic;
@@ -378,7 +441,7 @@ begin
 
   -- write port: decoding, model registers, alpha and EXP memories
   offset   <= unsigned(addr_i(ADDR_BITS_c - 3 downto 0));
-  wr_en    <= '1' when we_i = '1' and state_r = S_INIT else '0';
+  wr_en    <= '1' when LOADABLE and we_i = '1' and state_r = S_INIT else '0';
   wr_dim   <= to_integer(offset(3 downto 0));
   wr_sv    <= offset(offset'high downto 4);
   wr_sv_en <= '1' when wr_en = '1' and addr_i(ADDR_BITS_c - 1 downto ADDR_BITS_c - 2) = REGION_SV_c
@@ -403,7 +466,7 @@ begin
   end process model_regs;
 
   alpha_memory : process (clk_i)
-    variable alpha_mem : alpha_mem_t := (others => (others => '0'));
+    variable alpha_mem : alpha_mem_t := alpha_init_f;
   begin
     if rising_edge(clk_i) then
       alpha_r <= alpha_mem(d_tag_r.mach);  -- E: alpha of the machine in the adder stage
@@ -414,7 +477,7 @@ begin
   end process alpha_memory;
 
   exp_memory : process (clk_i)
-    variable exp_mem : exp_mem_t := (others => (others => '0'));
+    variable exp_mem : exp_mem_t := exp_init_f;
   begin
     if rising_edge(clk_i) then
       exp_r <= exp_mem(exp_index);  -- E: EXP of the distance completed in this cycle
@@ -428,7 +491,7 @@ begin
   -- SV memory banks; A: the words of the pass at sv_addr_r
   bank_g : for b in 0 to NEURONS - 1 generate
     sv_memory : process (clk_i)
-      variable bank   : sv_bank_t := (others => (others => '0'));
+      variable bank   : sv_bank_t := bank_init_f(b);
       variable addr_v : unsigned(wr_sv'length + 3 downto 0);
     begin
       if rising_edge(clk_i) then

@@ -58,7 +58,6 @@ _SHIFT = PIX_FRAC_BITS - EXP_STEP_BITS  # distance -> EXP index
 # write port: addr = region << 14 | offset (see hdl/svm_literal.vhd)
 _OFFSET_BITS = 14
 _REGION_SV, _REGION_ALPHA, _REGION_EXP, _REGION_REG = 0, 1, 2, 3
-_REG_BIAS, _REG_LAST_SV = 9, 10
 MAX_SV_LIMIT = 1024
 
 
@@ -163,28 +162,35 @@ class LiteralModel:
         """Edge (1) / non-edge (0) per window of pixel codes (N,) uint8."""
         return (self.decision(codes) >= 0).astype(np.uint8)
 
-    def writes(self, max_sv: int) -> list[tuple[int, int]]:
-        """The ``(addr_i, data_i)`` words that load this model into an ``svm_literal`` of ``MAX_SV = max_sv``.
+    def port_words(self) -> dict[str, list[int]]:
+        """The model in the write port's 18-bit word formats (as unsigned, two's complement for signed
+        values), per memory: ``"sv"`` (word ``9 j + k``: dimension k of SV j), ``"alpha"`` (sign bit 17 +
+        magnitude), ``"exp"`` (the table) and ``"regs"`` (width factors 0..8, bias, index of the last SV)."""
+        mask = (1 << WORD_BITS) - 1
+        return {
+            "sv": [int(v) & mask for sv in self.support_vectors for v in sv],
+            "alpha": [
+                int(neg) << MAG_BITS | int(mag) for mag, neg in zip(self.alpha_mag, self.alpha_negative, strict=True)
+            ],
+            "exp": [int(e) for e in self.exp_lut],
+            "regs": [*(int(w) for w in self.widths), self.bias_q & mask, self.n_sv - 1],
+        }
 
-        ``data_i`` is the 18-bit word as unsigned (two's complement for signed values).
-        """
+    def writes(self, max_sv: int) -> list[tuple[int, int]]:
+        """The ``(addr_i, data_i)`` words that load this model into an ``svm_literal`` of ``MAX_SV = max_sv``:
+        :meth:`port_words` at their addresses (an SV word at offset ``16 j + k``)."""
         if not 1 <= self.n_sv <= max_sv <= MAX_SV_LIMIT:
             raise ValueError(f"{self.n_sv} support vectors do not fit a core of MAX_SV = {max_sv}")
-        mask = (1 << WORD_BITS) - 1
-
-        def at(region: int, offset: int) -> int:
-            return region << _OFFSET_BITS | offset
-
-        words = [
-            (at(_REGION_SV, 16 * j + k), int(v) & mask)
-            for j, sv in enumerate(self.support_vectors)
-            for k, v in enumerate(sv)
+        words = self.port_words()
+        offsets = {
+            "sv": [16 * (i // N_DIMS) + i % N_DIMS for i in range(len(words["sv"]))],
+            "alpha": range(len(words["alpha"])),
+            "exp": range(len(words["exp"])),
+            "regs": range(len(words["regs"])),
+        }
+        regions = {"sv": _REGION_SV, "alpha": _REGION_ALPHA, "exp": _REGION_EXP, "regs": _REGION_REG}
+        return [
+            (regions[name] << _OFFSET_BITS | offset, data)
+            for name in regions
+            for offset, data in zip(offsets[name], words[name], strict=True)
         ]
-        words += [
-            (at(_REGION_ALPHA, j), int(neg) << MAG_BITS | int(mag))
-            for j, (mag, neg) in enumerate(zip(self.alpha_mag, self.alpha_negative, strict=True))
-        ]
-        words += [(at(_REGION_EXP, k), int(e)) for k, e in enumerate(self.exp_lut)]
-        words += [(at(_REGION_REG, k), int(w)) for k, w in enumerate(self.widths)]
-        words += [(at(_REGION_REG, _REG_BIAS), self.bias_q & mask), (at(_REGION_REG, _REG_LAST_SV), self.n_sv - 1)]
-        return words

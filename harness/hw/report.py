@@ -145,9 +145,9 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
     policy = load_scenario(scenario_ref).timing.busy_core
     page = (
         f"# Hardware architectures in the navigation loop\n\nScenario {where}. Regenerate with "
-        f"`harness hardware {scenario_ref}`. Latency = cycles per window (measured by the GHDL cosimulation of each core on the 512 "
-        "windows back to back, `harness.hw.cosim.characterise`; the tests check it equals the formula of "
-        "`harness/hw/timing.py`) x clock period x windows per camera frame; it counts "
+        f"`harness hardware {scenario_ref}`. Latency = cycles per window (measured by the GHDL cosimulation "
+        "of each core on the 512 windows back to back, `harness.hw.cosim.characterise`; the tests check it "
+        "equals the formula of `harness/hw/timing.py`) x clock period x windows per camera frame; it counts "
         "the classifier only, not orthorectification, binarisation or correlation. Each pipeline has one core "
         f'(`timing.busy_core` = "{policy}"; with "drop" a frame captured while the core is still busy with '
         'the previous one is dropped, with "queue" it waits). Area from `harness synth` (Yosys synth_xilinx, '

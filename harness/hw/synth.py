@@ -563,22 +563,36 @@ DEFAULT_MAX_SV = 128  # svm_literal's default: support vectors its memories hold
 
 
 def literal_area(
-    arch: str, *, max_sv: int = DEFAULT_MAX_SV, use_cache: bool = True, dsp: bool = True, block_ram: bool = True
+    arch: str,
+    *,
+    max_sv: int = DEFAULT_MAX_SV,
+    use_cache: bool = True,
+    dsp: bool = True,
+    block_ram: bool = True,
+    loadable: bool = True,
 ) -> AreaReport:
     """Yosys cell counts of the paper-literal datapath ``svm_literal`` with the neurons of ``arch``
     (N1, N3 or N9) and memories for ``max_sv`` support vectors, through :func:`synthesize` (same flow
     and cache). The model lives in on-chip memories written at run time, so the area does not depend
-    on the trained model, only on ``NEURONS`` and ``MAX_SV``. ``dsp`` and ``block_ram`` as in :func:`synthesize`.
+    on the trained model, only on ``NEURONS`` and ``MAX_SV``. With ``loadable=False`` the core is built
+    with the shipped model as constants (``LOADABLE = false``, ``hdl/generated/svm_literal_model_pkg.vhd``)
+    and memories of its support vectors only (``max_sv`` is ignored), which synthesis folds into the logic.
+    ``dsp`` and ``block_ram`` as in :func:`synthesize`.
 
     Raises :class:`SynthError` for the ROM (it has no neurons) or when a tool fails.
     """
     spec = get_architecture(arch)
     if not spec.neurons:
         raise SynthError(f"{spec.id} has no neurons: the literal datapath comes as N1, N3 or N9")
+    generics: dict[str, int | bool] = {"NEURONS": spec.neurons, "MAX_SV": max_sv}
+    if not loadable:
+        from harness.vision.svr import load_model
+
+        generics.update(MAX_SV=len(load_model().dual_coef), LOADABLE=False)
     return synthesize(
         spec.id,
         top=LITERAL_TOP,
-        generics={"NEURONS": spec.neurons, "MAX_SV": max_sv},
+        generics=generics,
         use_cache=use_cache,
         dsp=dsp,
         block_ram=block_ram,
@@ -875,10 +889,20 @@ def area_table(reports: Sequence[AreaReport], n_sv: int | None = None) -> Table:
     return Table.build(columns, rows)
 
 
+def _constants(report: AreaReport) -> bool:
+    """Whether the design was built with its model as constants (``svm_literal`` with ``LOADABLE = false``)."""
+    return report.generics.get("LOADABLE") == "false"
+
+
+def _family(report: AreaReport) -> str:
+    """The datapath family and variant: the top level, with "constants" for a constant-model build."""
+    return f"{report.top}, constants" if _constants(report) else report.top
+
+
 def _label(report: AreaReport) -> str:
-    """The architecture, with the top level when it is not the architecture's own and "no DSP" when
-    multipliers were forced into LUTs (``N1 (svm_literal, no DSP)``)."""
-    notes = [report.top] if report.top != ARCHITECTURES[report.arch].hdl_toplevel else []
+    """The architecture, with the family when it is not the architecture's own design and "no DSP" when
+    multipliers were forced into LUTs (``N1 (svm_literal, constants, no DSP)``)."""
+    notes = [_family(report)] if report.top != ARCHITECTURES[report.arch].hdl_toplevel else []
     notes += [] if report.dsp else ["no DSP"]
     return f"{report.arch} ({', '.join(notes)})" if notes else report.arch
 
@@ -899,7 +923,7 @@ def _goals(reports: Sequence[AreaReport]) -> list[str]:
 def _dsp_comparison(reports: Sequence[AreaReport]) -> str:
     """What the rows with and without DSP48 say about the paper's LUT figures: the growth from N1 to N9
     of each family and variant beside the paper's, read from ``reports``."""
-    luts = {(r.top, r.dsp, r.arch): r.luts for r in reports}
+    luts = {(_family(r), r.dsp, r.arch): r.luts for r in reports}
     paper_growth = PAPER_AREA["N9"][0] / PAPER_AREA["N1"][0]
     lines = [
         'Yosys maps each multiplier to DSP48 cells unless `-nodsp` forbids them (the rows marked "no DSP"): '
@@ -908,7 +932,7 @@ def _dsp_comparison(reports: Sequence[AreaReport]) -> str:
         f"From N1 to N9 its LUTs grow {paper_growth:.1f}x; ours:\n"
     ]
     growths = {}
-    for top in dict.fromkeys(r.top for r in reports if r.arch in ("N1", "N9")):
+    for top in dict.fromkeys(_family(r) for r in reports if r.arch in ("N1", "N9")):
         for dsp in (True, False):
             n1, n9 = luts.get((top, dsp, "N1")), luts.get((top, dsp, "N9"))
             if n1 and n9:
@@ -992,7 +1016,8 @@ def area_markdown(
             "first (every support vector, alpha, width, the bias and the EXP table), then take the windows as "
             "18-bit pixels. They are synthesised for it with `-nobram` (memories in LUT RAM): Yosys' "
             "RAMB18E1 / RAMB36E1 models hold timing only, no function, so the block RAM of the rows above is "
-            "the one cell the netlist simulation does not cover. The no-DSP variants are not simulated.\n"
+            "the one cell the netlist simulation does not cover. The no-DSP and constant-model variants are not "
+            "simulated (the constant-model RTL is checked on the 512 windows by cocotb).\n"
             if checks and any(c.top == LITERAL_TOP for c in checks)
             else ""
         )
@@ -1010,7 +1035,10 @@ def area_markdown(
         "its constants), so its ratio compares designs more than tools; the paper-literal one (`svm_literal`, "
         f"the rows marked so) has the paper's 18-bit subtract and square per dimension, a width per dimension, "
         f"an EXP table and the alpha multiply, with memories for {DEFAULT_MAX_SV} support vectors written at run "
-        "time (its area does not depend on the model), and is the one to compare with the paper's figures. "
+        "time (its area does not depend on the model), and is the one to compare with the paper's figures; "
+        'the rows marked "constants" are the same datapath built with the shipped model as constants '
+        "(`LOADABLE = false`, `hdl/generated/svm_literal_model_pkg.vhd`, memories of its support vectors only), "
+        "which synthesis folds into the logic, as a design with the model fixed at synthesis would be. "
         "Cycles per window are the formulas the cosimulation tests check exactly.\n\n"
         "Timing: `yosys sta` on each netlist with the Xilinx cell models' delays (`read_verilog -lib -specify "
         "cells_sim.v`: Yosys' `specify` figures, from prjxray-db's Artix-7 timing, the same 28 nm fabric as "
@@ -1047,12 +1075,13 @@ def area_page(
             if dsp or get_architecture(name).neurons:  # the ROM has no multiplier
                 report(f"synthesising {name}{suffix}")
                 reports.append(synthesize(name, use_cache=not force, dsp=dsp))
-    for dsp in (True, False):
-        suffix = "" if dsp else ", no DSP"
-        for name in names:
-            if get_architecture(name).neurons:
-                report(f"synthesising {name} (paper-literal datapath{suffix})")
-                reports.append(literal_area(name, use_cache=not force, dsp=dsp))
+    for loadable in (True, False):
+        for dsp in (True, False):
+            suffix = ("" if loadable else ", constants") + ("" if dsp else ", no DSP")
+            for name in names:
+                if get_architecture(name).neurons:
+                    report(f"synthesising {name} (paper-literal datapath{suffix})")
+                    reports.append(literal_area(name, use_cache=not force, dsp=dsp, loadable=loadable))
     designs = [(name, False) for name in names] + [(name, True) for name in names if get_architecture(name).neurons]
     checks = []
     for name, literal in designs:

@@ -6,6 +6,11 @@ model, quantised by :class:`~harness.vision.fixedpoint.FixedPointModel`: the sup
 signs, the 10-entry EXP table (UQ0.17), the bias and the accumulator width, and two 512-entry
 tables over the window pattern index: the edge decision (the truth-table ROM) and the value
 ``acc + bias`` it comes from. The header names the model hash; the file is never edited by hand.
+
+The package ``hdl/generated/svm_literal_model_pkg.vhd`` holds the same model quantised for the
+paper-literal datapath (:class:`~harness.hw.literal_model.LiteralModel`), in the write port's word
+formats: what ``svm_literal`` with ``LOADABLE = false`` is built with. :func:`write_model_package`
+writes both.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.hw.literal_model import LiteralModel
 from harness.resources import HDL_DIR
 from harness.vision.fixedpoint import EXP_FRAC_BITS, MAG_BITS, FixedPointModel
 from harness.vision.svr import DEFAULT_MODEL_PATH, load_model
@@ -22,12 +28,16 @@ from harness.vision.windows import N_PATTERNS, all_patterns
 __all__ = [
     "FILES_LIST",
     "MODEL_PACKAGE_PATH",
+    "LITERAL_PACKAGE_PATH",
+    "render_literal_package",
     "hdl_sources",
     "render_model_package",
     "write_model_package",
 ]
 
 MODEL_PACKAGE_PATH = HDL_DIR / "generated" / "svm_model_pkg.vhd"
+LITERAL_PACKAGE_PATH = HDL_DIR / "generated" / "svm_literal_model_pkg.vhd"
+_WORDS_PER_LINE = 6  # 18-bit hexadecimal words per line of the literal package's aggregates
 FILES_LIST = HDL_DIR / "files.txt"  # compile order, shared by simulation and synthesis
 _WINDOWS_PER_LINE = 8  # elements per line of the support-vector aggregate
 _NUMBERS_PER_LINE = 4  # elements per line of the to_unsigned / to_signed aggregates
@@ -144,10 +154,63 @@ end package svm_model_pkg;
 """
 
 
+def render_literal_package(literal: LiteralModel) -> str:
+    """The text of ``svm_literal_model_pkg.vhd``: ``literal``'s words per memory (:meth:`LiteralModel.port_words`)."""
+    words = literal.port_words()
+
+    def aggregate(values: list[int]) -> str:
+        return _array_lines([f'18x"{v:05X}"' for v in values], _WORDS_PER_LINE)
+
+    return f"""\
+-- Generated from model {literal.model_hash} by harness/hw/vhdl_model.py; do not edit.
+-- Regenerate: python -c "from harness.hw.vhdl_model import write_model_package; write_model_package()"
+--
+-- The SVR edge classifier ({literal.n_sv} support vectors) quantised for the paper-literal datapath by
+-- harness.hw.literal_model.LiteralModel, in the 18-bit word formats of svm_literal's write port
+-- (hdl/svm_literal.vhd): the model a core with LOADABLE = false holds from configuration on.
+
+library ieee;
+use ieee.std_logic_1164.all;
+
+package svm_literal_model_pkg is
+
+  constant LIT_MODEL_HASH_c : string  := "{literal.model_hash}";
+  constant LIT_N_SV_c       : natural := {literal.n_sv};  -- support vectors
+
+  subtype lit_word_t is std_logic_vector(17 downto 0);
+  type lit_word_array_t is array (natural range <>) of lit_word_t;
+
+  -- word 9 j + k: dimension k = 3 r + c of support vector j, signed Q2.16
+  constant LIT_SV_c : lit_word_array_t(0 to {len(words["sv"]) - 1}) := (
+{aggregate(words["sv"])}
+  );
+
+  -- alpha_j: sign (bit 17, '1' = negative) + |alpha_j| UQ5.12
+  constant LIT_ALPHA_c : lit_word_array_t(0 to {len(words["alpha"]) - 1}) := (
+{aggregate(words["alpha"])}
+  );
+
+  -- EXP table entry i = exp(-i / 256), UQ0.17
+  constant LIT_EXP_c : lit_word_array_t(0 to {len(words["exp"]) - 1}) := (
+{aggregate(words["exp"])}
+  );
+
+  -- registers: width factors w_0 .. w_8 (UQ4.13), the bias (signed Q6.12), the index of the last SV
+  constant LIT_REGS_c : lit_word_array_t(0 to {len(words["regs"]) - 1}) := (
+{aggregate(words["regs"])}
+  );
+
+end package svm_literal_model_pkg;
+"""
+
+
 def write_model_package(model_json_path: Path = DEFAULT_MODEL_PATH, out_path: Path = MODEL_PACKAGE_PATH) -> Path:
-    """Quantise the model in ``model_json_path`` and write its VHDL package to ``out_path``; return the path."""
-    text = render_model_package(FixedPointModel.from_model(load_model(Path(model_json_path))))
+    """Quantise the model in ``model_json_path`` and write its VHDL package to ``out_path``, and its
+    paper-literal package beside it (:data:`LITERAL_PACKAGE_PATH`'s name); return the first path."""
+    model = load_model(Path(model_json_path))
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(text, encoding="utf-8")
+    out.write_text(render_model_package(FixedPointModel.from_model(model)), encoding="utf-8")
+    literal = out.with_name(LITERAL_PACKAGE_PATH.name)
+    literal.write_text(render_literal_package(LiteralModel.from_model(model)), encoding="utf-8")
     return out

@@ -57,10 +57,17 @@ class LiteralTestbench(ClassifierTestbench):
         self.reset_edges: list[int] = []
         self.rng = np.random.default_rng(SEED)
 
-    async def load(self, index: int) -> None:
-        """Write model ``index`` through the write port (core idle), then check against its references."""
+    def expect(self, index: int) -> None:
+        """Check the results against model ``index``'s references from now on."""
         model = self.models[index]
         self.expected_edge, self.expected_acc, self.latency = model["edge"], model["acc"], model["latency"]
+
+    async def load(self, index: int, expect: bool = True) -> None:
+        """Write model ``index`` through the write port (core idle), then (``expect``) check against its
+        references."""
+        model = self.models[index]
+        if expect:
+            self.expect(index)
         self.dut._log.info(
             "%s: model %d, %d writes, latency %d cycles", self.arch.id, index, len(model["writes"]), self.latency
         )
@@ -84,6 +91,21 @@ async def all_windows_in_order(dut: Any) -> None:
     intervals = set((np.diff(times) / CLOCK_NS).tolist())
     assert intervals == {tb.latency}, f"{tb.arch.id}: cycles per window {intervals}, formula {tb.latency}"
     dut._log.info("%s: %d cycles per window measured", tb.arch.id, intervals.pop())
+    await tb.check()
+
+
+@cocotb.test()
+async def constant_model(dut: Any) -> None:
+    """A core built with LOADABLE = false: nothing written, the 512 windows in order give the shipped model's
+    results at its latency; a write of another model is then ignored."""
+    tb = LiteralTestbench(dut)
+    await tb.start()
+    tb.expect(0)
+    times = await tb.send(np.arange(N_PATTERNS))
+    assert set((np.diff(times) / CLOCK_NS).tolist()) == {tb.latency}
+    await tb.check()
+    await tb.load(1, expect=False)  # the second model's words, to a port that must ignore them
+    await tb.send(np.array(tb.second_windows))
     await tb.check()
 
 

@@ -94,7 +94,8 @@ TESTCASES = ("all_windows_in_order", "second_model", "reset_mid_computation")
 
 def test_every_cocotb_test_of_literal_tb_is_run() -> None:
     source = (Path(__file__).parent / "literal_tb.py").read_text(encoding="utf-8")
-    assert tuple(re.findall(r"@cocotb\.test\(\)\nasync def (\w+)", source)) == TESTCASES
+    found = re.findall(r"@cocotb\.test\(\)\nasync def (\w+)", source)
+    assert sorted(found) == sorted([*TESTCASES, CONSTANT_TESTCASE])
 
 
 @pytest.mark.parametrize("testcase", TESTCASES)
@@ -111,17 +112,43 @@ def test_literal_testbench(arch: Architecture, testcase: str, rtl: Path, literal
     run_bench(rtl, "svm_literal", "tests.hdl.literal_tb", generics, env, testcase=testcase)
 
 
+CONSTANT_TESTCASE = "constant_model"  # run on a core built with LOADABLE = false
+
+
+@pytest.mark.parametrize(
+    "arch",
+    [pytest.param(a, marks=pytest.mark.slow) if a.id in ("N1", "N3") else a for a in ARCHS],
+    ids=[a.id for a in ARCHS],
+)
+def test_constant_model_variant(arch: Architecture, rtl: Path, literal_reference: Path) -> None:
+    """svm_literal with LOADABLE = false and memories just deep enough (MAX_SV = the model's support
+    vectors): the shipped model from svm_literal_model_pkg, bit-exact on the 512 windows with nothing
+    written, and a second model written to its port changes nothing."""
+    env = {ENV_ARCH: arch.id, ENV_INPUT: str(literal_reference)}
+    generics = {"NEURONS": arch.neurons, "MAX_SV": len(load_model().dual_coef), "LOADABLE": False}
+    run_bench(rtl, "svm_literal", "tests.hdl.literal_tb", generics, env, testcase=CONSTANT_TESTCASE)
+
+
 @pytest.mark.parametrize(
     ("generic", "message"),
     [
         ("NEURONS=0", "NEURONS must be 1 (N#1), 3 (N#3) or 9 (N#9), got 0"),
         ("NEURONS=4", "NEURONS must be 1 (N#1), 3 (N#3) or 9 (N#9), got 4"),
         ("MAX_SV=1025", "MAX_SV must be at most 1024, got 1025"),
+        ("LOADABLE=false MAX_SV=57", "LOADABLE = false needs MAX_SV >= 58 (the model's support vectors), got 57"),
     ],
 )
 def test_illegal_generics_fail_elaboration(generic: str, message: str, rtl: Path) -> None:
     run = subprocess.run(
-        ["ghdl", "-r", *GHDL_ARGS, f"--workdir={rtl}", f"--work={HDL_LIBRARY}", "svm_literal", f"-g{generic}"],
+        [
+            "ghdl",
+            "-r",
+            *GHDL_ARGS,
+            f"--workdir={rtl}",
+            f"--work={HDL_LIBRARY}",
+            "svm_literal",
+            *(f"-g{g}" for g in generic.split()),
+        ],
         capture_output=True,
         text=True,
         check=False,
