@@ -47,7 +47,7 @@ def main(path: str) -> None:
     print(f"## `{path}`: {sim_s:.0f} s of flight\n")
     print(Table.build(("stage", "wall (s)", "real-time factor"), rows).to_markdown())
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    print(f"peak resident memory: {peak_mib:.0f} MiB (goal < 1536 MiB)")
+    print(f"peak resident memory: {peak_mib:.0f} MiB (goal < 1024 MiB)")
     print(
         f"whole run, tile cached: {wall_1:.1f} s with 1 worker, {wall_2:.1f} s with 2 "
         f"({wall_2 / wall_1:.2f}x; goal <= 0.6x)"
