@@ -293,6 +293,7 @@ def test_literal_rows_have_their_own_cycles_and_goal_lines() -> None:
     simulated = area_markdown(reports, table, [literal])
     assert "- N3 (svm_literal, verilator): " in simulated and "(LiteralModel); cycles/window 183" in simulated
     assert "synthesised for it with `-nobram`" in simulated
+    assert "**Warning: the netlists of N3 (svm_literal) do not compute their model**" in simulated  # all zeros
 
 
 def test_the_no_dsp_rows_are_labelled_and_compared_by_growth() -> None:
@@ -511,6 +512,26 @@ def test_literal_netlist_is_bit_exact_after_the_model_is_written_through_its_por
     np.testing.assert_array_equal(check.decisions, reference.classify(codes))
     expected = literal_model.cycles_per_window(len(model.dual_coef), ARCHITECTURES[arch].neurons)
     assert check.cycles_per_window == check.latency_cycles == expected
+
+
+@needs_tools
+@needs_simulator
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="GHDL 2.0's synthesis of svm_literal with LOADABLE = false gives other results than its RTL "
+    "(its Verilog, simulated before Yosys, gives the same wrong acc_o); the cause is not found yet (the "
+    "memories and registers initialised from svm_literal_model_pkg are the suspects); found in session 17",
+)
+def test_constant_model_netlist_is_bit_exact() -> None:
+    """The constant-model core's netlist, nothing written, against LiteralModel (strict xfail: it documents a
+    known defect of the synthesised design and fails the day the netlist comes out right)."""
+    from harness.hw import literal_model
+
+    check = simulate_netlist("N9", literal=True, constants=True)
+    assert check.constants
+    reference = literal_model.LiteralModel.from_model(load_model())
+    np.testing.assert_array_equal(check.accumulators, reference.decision(literal_model.binary_codes(all_patterns())))
 
 
 def test_netlist_check_json_round_trip() -> None:

@@ -624,6 +624,7 @@ class NetlistCheck:
     cycles_per_window: int
     latency_cycles: int
     wall_s: float  # compile + run
+    constants: bool = False  # a constant-model svm_literal (LOADABLE = false), nothing written
 
 
 _N_WINDOWS = 512
@@ -635,18 +636,21 @@ def _testbench(top: str, acc_bits: int, writes: int = 0) -> str:
     """A Verilog testbench offering windows 0..511 back to back; prints T (taken) and R (result) lines with cycles.
 
     For ``svm_literal`` it first writes the model, ``writes`` words of ``model.hex`` (addr_i << 18 |
-    data_i per line), through the write port, then offers the 162-bit words of ``windows.hex``.
+    data_i per line; none for a constant-model core), through the write port, then offers the 162-bit
+    words of ``windows.hex``.
     """
     literal = top == LITERAL_TOP
     ports = "\n    .state_o()," if top in ("svm_core", LITERAL_TOP) else ""
     ports += "\n    .we_i(we), .addr_i(word[33:18]), .data_i(word[17:0])," if literal else ""
-    memories = (
-        f"  reg [{_WINDOW_BITS - 1}:0] windows [0:{_N_WINDOWS - 1}];\n"
-        f"  reg [33:0] model [0:{max(writes, 1) - 1}];\n"
-        '  initial begin $readmemh("windows.hex", windows); $readmemh("model.hex", model); end\n'
-        if literal
-        else ""
-    )
+    memories = ""
+    if literal:
+        memories = (
+            f"  reg [{_WINDOW_BITS - 1}:0] windows [0:{_N_WINDOWS - 1}];\n"
+            '  initial $readmemh("windows.hex", windows);\n'
+        )
+    if writes:
+        memories += f'  reg [33:0] model [0:{writes - 1}];\n  initial $readmemh("model.hex", model);\n'
+
     window = "windows[taken[8:0]]" if literal else "taken[8:0]"
     return f"""`timescale 1ns/1ps
 module tb;
@@ -664,7 +668,7 @@ module tb;
   always @(negedge clk) begin  // drive away from the sampling edge
     rst <= cycle < 3;
     we <= cycle >= 3 && wrote < {writes};
-    {"word <= model[wrote];" if literal else ""}
+    {"word <= model[wrote];" if writes else ""}
     valid <= cycle >= 3 && wrote >= {writes} && taken < {_N_WINDOWS};
     win <= {window};
   end
@@ -689,14 +693,15 @@ endmodule
 """
 
 
-def _literal_inputs(work: Path, max_sv: int) -> int:
-    """Write ``model.hex`` (the shipped model's words for a core of ``max_sv`` support vectors) and
-    ``windows.hex`` (the 512 binary windows as Q2.16 pixels) into ``work``; return the number of words."""
+def _literal_inputs(work: Path, max_sv: int, loadable: bool) -> int:
+    """Write ``windows.hex`` (the 512 binary windows as Q2.16 pixels) into ``work`` and, for a ``loadable``
+    core, ``model.hex`` (the shipped model's words for ``max_sv`` support vectors); return the number of words."""
     from harness.vision.svr import load_model
     from harness.vision.windows import all_patterns
 
-    words = literal_model.LiteralModel.from_model(load_model()).writes(max_sv)
-    (work / "model.hex").write_text("".join(f"{a << 18 | d:09x}\n" for a, d in words), encoding="utf-8")
+    words = literal_model.LiteralModel.from_model(load_model()).writes(max_sv) if loadable else []
+    if words:
+        (work / "model.hex").write_text("".join(f"{a << 18 | d:09x}\n" for a, d in words), encoding="utf-8")
     windows = literal_model.window_words(literal_model.binary_codes(all_patterns()))
     (work / "windows.hex").write_text("".join(f"{w:041x}\n" for w in windows), encoding="utf-8")
     return len(words)
@@ -737,18 +742,20 @@ def _check_from_json(data: Mapping[str, Any]) -> NetlistCheck:
     return NetlistCheck(**fields)
 
 
-def _design(arch: str, literal: bool, use_cache: bool = True) -> AreaReport:
-    """The synthesis (cached) of ``arch``'s own design, or the one of its paper-literal datapath that netlist
-    simulation can run: without block RAM, whose Yosys models have no function."""
+def _design(arch: str, literal: bool, constants: bool = False, use_cache: bool = True) -> AreaReport:
+    """The synthesis (cached) of ``arch``'s own design, or the one of its paper-literal datapath (loadable,
+    or with ``constants`` the constant-model core) that netlist simulation can run: without block RAM,
+    whose Yosys models have no function."""
     if literal:
-        return literal_area(arch, block_ram=False, use_cache=use_cache)
+        return literal_area(arch, block_ram=False, use_cache=use_cache, loadable=not constants)
     return synthesize(arch, use_cache=use_cache)
 
 
-def cached_netlist_check(arch: str, *, literal: bool = False) -> NetlistCheck | None:
+def cached_netlist_check(arch: str, *, literal: bool = False, constants: bool = False) -> NetlistCheck | None:
     """The netlist simulation of ``arch``'s current synthesis (same cache key; ``literal``: of its
-    paper-literal datapath) from an earlier ``simulate_netlist``, Verilator's first, or None when there is none."""
-    report = _design(arch, literal)
+    paper-literal datapath, ``constants``: its constant-model core) from an earlier ``simulate_netlist``,
+    Verilator's first, or None when there is none."""
+    report = _design(arch, literal, constants)
     for simulator in _SIMULATORS:
         path = _check_path(report, simulator)
         if path.is_file():
@@ -757,17 +764,23 @@ def cached_netlist_check(arch: str, *, literal: bool = False) -> NetlistCheck | 
 
 
 def simulate_netlist(
-    arch: str, *, simulator: str | None = None, use_cache: bool = True, literal: bool = False
+    arch: str,
+    *,
+    simulator: str | None = None,
+    use_cache: bool = True,
+    literal: bool = False,
+    constants: bool = False,
 ) -> NetlistCheck:
     """Simulate the synthesised netlist of ``arch`` (its default top, or with ``literal`` its paper-literal
-    datapath, the shipped model written through its port first) on all 512 windows with Verilator or Icarus.
+    datapath, the shipped model written through its port first; with ``constants`` too, the constant-model
+    core, nothing written) on all 512 windows with Verilator or Icarus.
 
     ``simulator`` is ``"verilator"`` or ``"iverilog"``; by default Verilator when it is on PATH
     (it compiles in seconds and runs N#1 in under one), else Icarus Verilog (minutes for N#1).
     The result is cached beside the synthesis report (same key), so ``harness synth`` without
     ``--simulate`` still shows it.
     """
-    report = _design(arch, literal)
+    report = _design(arch, literal, constants)
     chosen = simulator or ("verilator" if shutil.which("verilator") else "iverilog")
     if chosen not in _SIMULATORS:
         raise SynthError(f"unknown netlist simulator {chosen!r}; use verilator or iverilog")
@@ -785,7 +798,7 @@ def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
     netlist = _netlist_path(report.arch, report.top, report.key)
     literal = report.top == LITERAL_TOP
     if not netlist.is_file():
-        report = _design(arch, literal, use_cache=False)
+        report = _design(arch, literal, _constants(report), use_cache=False)
     if report.top not in ("svm_core", "svm_rom", LITERAL_TOP):
         raise SynthError(f"netlist simulation drives svm_core, svm_rom or {LITERAL_TOP}, not {report.top}")
     tool = _require(chosen)
@@ -795,7 +808,7 @@ def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
         raise SynthError(f"{netlist}: no acc_o output")
     with tempfile.TemporaryDirectory(prefix=f"sim-{report.arch}-", dir=_synth_folder()) as tmp:
         work = Path(tmp)
-        writes = _literal_inputs(work, int(report.generics["MAX_SV"])) if literal else 0
+        writes = _literal_inputs(work, int(report.generics["MAX_SV"]), not _constants(report)) if literal else 0
         (work / "tb.v").write_text(_testbench(report.top, int(width.group(1)) + 1, writes), encoding="utf-8")
         sources = ["tb.v", str(netlist), str(_cell_models())]
         start = time.perf_counter()
@@ -823,6 +836,7 @@ def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
         cycles_per_window=_constant_cycles([b - a for a, b in zip(done, done[1:], strict=False)], "the interval", arch),
         latency_cycles=_constant_cycles([d - t for t, d in zip(taken, done, strict=True)], "the latency", arch),
         wall_s=wall,
+        constants=_constants(report),
     )
 
 
@@ -907,6 +921,25 @@ def _label(report: AreaReport) -> str:
     return f"{report.arch} ({', '.join(notes)})" if notes else report.arch
 
 
+def _wrong_netlists(checks: Sequence[NetlistCheck]) -> str:
+    """A warning naming every simulated netlist that does not give its bit-true model's decisions: the
+    area of such a design is not that of one that computes the model."""
+    summaries = {id(c): netlist_summary(c) for c in checks}
+    wrong = [
+        c
+        for c in checks
+        if "512/512 decisions" not in summaries[id(c)]
+        or (c.top != "svm_rom" and "512/512 acc_o" not in summaries[id(c)])
+    ]
+    if not wrong:
+        return ""
+    names = ", ".join(f"{c.arch} ({_check_family(c)})" for c in wrong)
+    return (
+        f"\n\n**Warning: the netlists of {names} do not compute their model** (Netlist simulation below), "
+        "so their rows are the area of a design that differs from its RTL, not of a working one."
+    )
+
+
 def _goals(reports: Sequence[AreaReport]) -> list[str]:
     lines = []
     for r in reports:
@@ -956,6 +989,10 @@ def _dsp_comparison(reports: Sequence[AreaReport]) -> str:
     return "\n".join(lines)
 
 
+def _check_family(check: NetlistCheck) -> str:
+    return f"{check.top}, constants" if check.constants else check.top
+
+
 def netlist_summary(check: NetlistCheck, n_sv: int | None = None) -> str:
     """One line: how the netlist simulation agrees with the design's bit-true model and its cycle formula."""
     from harness.vision.fixedpoint import FixedPointModel
@@ -972,7 +1009,8 @@ def netlist_summary(check: NetlistCheck, n_sv: int | None = None) -> str:
         patterns = literal_model.binary_codes(patterns)
         expected = literal_model.cycles_per_window(n_sv, ARCHITECTURES[check.arch].neurons)
     edges = int(np.sum(check.decisions == reference.classify(patterns)))
-    line = f"- {check.arch} ({check.top}, {check.simulator}): {edges}/512 decisions"
+    family = _check_family(check)
+    line = f"- {check.arch} ({family}, {check.simulator}): {edges}/512 decisions"
     if check.top != "svm_rom":
         line += f", {int(np.sum(check.accumulators == reference.decision(patterns)))}/512 acc_o values"
     name = "LiteralModel" if check.top == LITERAL_TOP else "FixedPointModel"
@@ -1016,8 +1054,8 @@ def area_markdown(
             "first (every support vector, alpha, width, the bias and the EXP table), then take the windows as "
             "18-bit pixels. They are synthesised for it with `-nobram` (memories in LUT RAM): Yosys' "
             "RAMB18E1 / RAMB36E1 models hold timing only, no function, so the block RAM of the rows above is "
-            "the one cell the netlist simulation does not cover. The no-DSP and constant-model variants are not "
-            "simulated (the constant-model RTL is checked on the 512 windows by cocotb).\n"
+            "the one cell the netlist simulation does not cover; the constant-model cores (rows marked "
+            '"constants") are written nothing. The no-DSP variants are not simulated.\n'
             if checks and any(c.top == LITERAL_TOP for c in checks)
             else ""
         )
@@ -1052,7 +1090,7 @@ def area_markdown(
         f"Tools: {versions}. Model {first.model_hash if first else '-'}. {versions_note()}\n\n"
         f"{table.to_markdown()}\n"
         "## With DSPs or multipliers in LUTs\n\n" + _dsp_comparison(reports) + "\n\n"
-        "## Goals\n\n" + "\n".join(_goals(reports)) + "\n\n"
+        "## Goals\n\n" + "\n".join(_goals(reports)) + _wrong_netlists(checks) + "\n\n"
         "## Runs\n\n" + runs + "\n" + netlists
     )
 
@@ -1082,13 +1120,15 @@ def area_page(
                 if get_architecture(name).neurons:
                     report(f"synthesising {name} (paper-literal datapath{suffix})")
                     reports.append(literal_area(name, use_cache=not force, dsp=dsp, loadable=loadable))
-    designs = [(name, False) for name in names] + [(name, True) for name in names if get_architecture(name).neurons]
+    neurons = [name for name in names if get_architecture(name).neurons]
+    designs = [(n, False, False) for n in names] + [(n, True, c) for c in (False, True) for n in neurons]
     checks = []
-    for name, literal in designs:
-        report(f"simulating the {name}{' (paper-literal datapath)' if literal else ''} netlist")
+    for name, literal, constants in designs:
+        what = " (paper-literal datapath, constants)" if constants else " (paper-literal datapath)" if literal else ""
+        report(f"simulating the {name}{what} netlist")
         if simulate:
-            checks.append(simulate_netlist(name, use_cache=not force, literal=literal))
-        elif (check := cached_netlist_check(name, literal=literal)) is not None:
+            checks.append(simulate_netlist(name, use_cache=not force, literal=literal, constants=constants))
+        elif (check := cached_netlist_check(name, literal=literal, constants=constants)) is not None:
             checks.append(check)
     table = area_table(reports)
     return table, area_markdown(reports, table, checks if len(checks) == len(designs) else ())
