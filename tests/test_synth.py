@@ -33,6 +33,7 @@ from harness.hw.synth import (
     estimated_clock_ns,
     parse_sta,
     parse_stat,
+    restore_bit_strings,
     restore_pmux_defaults,
     simulate_netlist,
     split_memory_inits,
@@ -516,22 +517,25 @@ def test_literal_netlist_is_bit_exact_after_the_model_is_written_through_its_por
 
 @needs_tools
 @needs_simulator
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="GHDL 2.0's synthesis of svm_literal with LOADABLE = false gives other results than its RTL "
-    "(its Verilog, simulated before Yosys, gives the same wrong acc_o); the cause is not found yet (the "
-    "memories and registers initialised from svm_literal_model_pkg are the suspects); found in session 17",
-)
+@pytest.mark.slow  # a Yosys run and a Verilator build, about a minute
 def test_constant_model_netlist_is_bit_exact() -> None:
-    """The constant-model core's netlist, nothing written, against LiteralModel (strict xfail: it documents a
-    known defect of the synthesised design and fails the day the netlist comes out right)."""
+    """The constant-model core's netlist, nothing written, gives LiteralModel's acc_o on every window (it
+    gave 0 of 512 before GHDL's quoted bit strings were restored: garbage width factors)."""
     from harness.hw import literal_model
 
     check = simulate_netlist("N9", literal=True, constants=True)
-    assert check.constants
+    assert check.constants and check.cycles_per_window == 67
     reference = literal_model.LiteralModel.from_model(load_model())
     np.testing.assert_array_equal(check.accumulators, reference.decision(literal_model.binary_codes(all_patterns())))
+
+
+def test_restore_bit_strings_makes_sized_binary_literals() -> None:
+    """GHDL 2.0's `x <= "0101";` (ASCII text to Verilog) becomes `x <= 4'b0101;`; nothing else changes."""
+    verilog = 'initial\n    n234_q <= "0011";\n  initial\n    bias_r <= 18\'b01;\n  $display("10");\n'
+    fixed, count = restore_bit_strings(verilog)
+    assert count == 1
+    assert fixed == verilog.replace('<= "0011";', "<= 4'b0011;")
+    assert restore_bit_strings(fixed) == (fixed, 0)
 
 
 def test_netlist_check_json_round_trip() -> None:

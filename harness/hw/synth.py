@@ -11,7 +11,10 @@ estimates, not Vivado's: comparable in size, not to the LUT.
 GHDL 2.0's Verilog writer drops the default input of its ``pmux`` cells (a ``case`` without
 ``default``, which Yosys turns into latches; for a VHDL ``when others`` also the wrong logic).
 :func:`restore_pmux_defaults` puts them back from GHDL's VHDL netlist of the same design, which
-keeps them; newer GHDL writes the default itself and the patch does nothing.
+keeps them; newer GHDL writes the default itself and the patch does nothing. It also writes the
+initial value of some array signals as a quoted VHDL bit string, which Verilog reads as ASCII text;
+:func:`restore_bit_strings` makes each a sized binary literal (found when the constant-model
+``svm_literal`` netlist started with garbage width factors).
 
 GHDL writes a memory's initial contents as one ``initial`` block of one assignment per word, which
 Yosys 0.23 reads in time growing faster than the block (14 s of a 45 s synthesis of
@@ -75,6 +78,7 @@ __all__ = [
     "tool_versions",
     "parse_stat",
     "restore_pmux_defaults",
+    "restore_bit_strings",
     "split_memory_inits",
     "MEMORY_INIT_CHUNK",
     "NetlistCheck",
@@ -91,7 +95,9 @@ PAPER_AREA: dict[str, tuple[int, int]] = {"N1": (969, 535), "N3": (2865, 637), "
 ROM_LUT_GOAL = 20  # the truth-table architecture should stay under this many LUTs
 YOSYS_FAMILY = "xc7"  # ZYNQ-7 fabric is 7-series
 _GHDL_STD = "--std=08"
-_CACHE_FORMAT = 2  # bump when the report's fields or their meaning change (2: the cell-delay timing estimate)
+# bump when the report's fields or their meaning change (2: the cell-delay timing estimate; 3: bit-string
+# initial values restored, which changed the netlists of designs with initialised array signals)
+_CACHE_FORMAT = 3
 # Routing delay assumed equal to the cells' on the critical path (7-series paths are usually near half
 # routing); our clock estimate is the cells-only delay times this.
 ROUTING_FACTOR = 2.0
@@ -339,6 +345,17 @@ def _verilog_expr(expr: str, verilog: str) -> str:
     raise SynthError(f"cannot carry the pmux default {expr!r} of GHDL's VHDL netlist over to Verilog")
 
 
+_QUOTED_BITS_RE = re.compile(r'(<=|=) "([01]+)";')
+
+
+def restore_bit_strings(verilog: str) -> tuple[str, int]:
+    """GHDL 2.0 writes the initial value of some array signals (e.g. an array of ``unsigned``) as a VHDL
+    bit string, ``x <= "0101";``, which Verilog reads as a string of ASCII characters ('0' = 8'h30):
+    a constant-model ``svm_literal`` then started with garbage width factors. Rewrite each as a sized
+    binary literal, ``x <= 4'b0101;``; return the text and the count."""
+    return _QUOTED_BITS_RE.subn(lambda m: f"{m.group(1)} {len(m.group(2))}'b{m.group(2)};", verilog)
+
+
 def restore_pmux_defaults(verilog: str, vhdl: str) -> tuple[str, int]:
     """Give GHDL 2.0's Verilog ``pmux`` cases the default that its VHDL netlist of the same design has.
 
@@ -528,6 +545,7 @@ def synthesize(
         verilog = _run([*synth, "--out=verilog", unit], what, work).stdout
         vhdl = _run([*synth, "--out=vhdl", unit], what, work).stdout
         verilog, patched = restore_pmux_defaults(verilog, vhdl)
+        verilog, _ = restore_bit_strings(verilog)
         verilog, _ = split_memory_inits(verilog)
         (work / "design.v").write_text(verilog, encoding="utf-8")
         ghdl_s = time.perf_counter() - start
