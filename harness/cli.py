@@ -569,9 +569,9 @@ def synth(
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress spinner.")] = False,
 ) -> None:
-    """FPGA area of the classifier architectures, binary and paper-literal datapaths, each with DSP48s allowed
-    and with multipliers forced into LUTs (-nodsp): GHDL synthesis, Yosys synth_xilinx (xc7). Writes a
-    Markdown table."""
+    """FPGA area of the classifier architectures, binary and paper-literal datapaths (the latter loadable and
+    with the model as constants), each with DSP48s allowed and with multipliers forced into LUTs (-nodsp):
+    GHDL synthesis, Yosys synth_xilinx (xc7). Writes a Markdown table."""
     from harness.hw.synth import area_page
     from harness.hw.timing import ARCHITECTURES
     from harness.io.results import write_text_atomic

@@ -237,11 +237,10 @@ def _fake_report(arch: str, luts: int, dsp48: int = 0, top: str | None = None, d
         cells={},
         ghdl_version="ghdl",
         yosys_version="yosys",
-        yosys_script="",
+        yosys_script=synth._yosys_script(top or ARCHITECTURES[arch].hdl_toplevel, dsp),
         pmux_defaults_restored=0,
         cell_delay_ps=2500,
         critical_path=["FDRE.C->Q", "LUT2.I0->O", "FDRE.D"],
-        dsp=dsp,
     )
 
 

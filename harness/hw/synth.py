@@ -144,12 +144,20 @@ class AreaReport:
     cell_delay_ps: int  # Yosys sta: the longest path over cell delays and setup times, no routing, ps
     critical_path: list[str]  # that path's cell pins, from its start to its end (e.g. "FDRE.C->Q")
     warnings: list[str] = field(default_factory=list)  # Yosys warnings (the first few)
-    dsp: bool = True  # DSP48 allowed; False: synth_xilinx -nodsp, every multiplier in LUTs and carry chains
-    block_ram: bool = True  # block RAM allowed; False: synth_xilinx -nobram, memories in LUT RAM and flip-flops
     ghdl_s: float = 0.0
     yosys_s: float = 0.0
     key: str = ""
     cache_hit: bool = False
+
+    @property
+    def dsp(self) -> bool:
+        """DSP48 allowed (False: ``synth_xilinx -nodsp``, every multiplier in LUTs and carry chains)."""
+        return _NO_DSP not in self.yosys_script
+
+    @property
+    def block_ram(self) -> bool:
+        """Block RAM allowed (False: ``synth_xilinx -nobram``, memories in LUT RAM and flip-flops)."""
+        return _NO_BRAM not in self.yosys_script
 
     @property
     def bram(self) -> float:
@@ -234,8 +242,11 @@ def tool_versions() -> tuple[str, str]:
     return ghdl, yosys
 
 
+_NO_DSP, _NO_BRAM = " -nodsp", " -nobram"  # synth_xilinx options, read back by AreaReport.dsp / .block_ram
+
+
 def _yosys_script(top: str, dsp: bool = True, block_ram: bool = True) -> str:
-    options = ("" if dsp else " -nodsp") + ("" if block_ram else " -nobram")
+    options = ("" if dsp else _NO_DSP) + ("" if block_ram else _NO_BRAM)
     return (
         f"read_verilog design.v; synth_xilinx -family {YOSYS_FAMILY} -flatten{options} -top {top}; "
         "tee -q -o stat.txt stat; write_verilog -noattr netlist.v"
@@ -427,16 +438,13 @@ def _package_model_hash() -> str:
 
 
 def _cache_key(
-    spec: Architecture, top: str, generics: Mapping[str, str], versions: tuple[str, str], dsp: bool, block_ram: bool
+    spec: Architecture, top: str, generics: Mapping[str, str], versions: tuple[str, str], script: str
 ) -> str:
     h = hashlib.sha256()
     for path in [FILES_LIST, *hdl_sources()]:
         h.update(path.name.encode())
         h.update(path.read_bytes())
-    scripts = [
-        _yosys_script(top, dsp, block_ram),
-        _sta_script(top, "netlist.v", Path("cells_sim.v")),
-    ]  # paths are the machine's
+    scripts = [script, _sta_script(top, "netlist.v", Path("cells_sim.v"))]  # paths are the machine's
     h.update(json.dumps([_CACHE_FORMAT, spec.id, top, sorted(generics.items()), *versions, *scripts]).encode())
     return h.hexdigest()[:16]
 
@@ -470,8 +478,7 @@ def _report(
     times: tuple[float, float],
     key: str,
     sta: tuple[int, list[str]],
-    dsp: bool,
-    block_ram: bool,
+    script: str,
 ) -> AreaReport:
     return AreaReport(
         arch=spec.id,
@@ -490,7 +497,7 @@ def _report(
         cells=dict(sorted(cells.items())),
         ghdl_version=versions[0],
         yosys_version=versions[1],
-        yosys_script=_yosys_script(top, dsp, block_ram),
+        yosys_script=script,
         pmux_defaults_restored=patched,
         cell_delay_ps=sta[0],
         critical_path=sta[1],
@@ -498,8 +505,6 @@ def _report(
         ghdl_s=round(times[0], 3),
         yosys_s=round(times[1], 3),
         key=key,
-        dsp=dsp,
-        block_ram=block_ram,
     )
 
 
@@ -528,7 +533,8 @@ def synthesize(
     generic_text = {name: _generic_value(value) for name, value in chosen.items()}
     ghdl, yosys = _require("ghdl"), _require("yosys")
     versions = tool_versions()
-    key = _cache_key(spec, unit, generic_text, versions, dsp, block_ram)
+    script = _yosys_script(unit, dsp, block_ram)
+    key = _cache_key(spec, unit, generic_text, versions, script)
     cached = _report_path(spec.id, unit, key)
     if use_cache and cached.is_file():
         try:
@@ -550,7 +556,6 @@ def synthesize(
         (work / "design.v").write_text(verilog, encoding="utf-8")
         ghdl_s = time.perf_counter() - start
         start = time.perf_counter()
-        script = _yosys_script(unit, dsp, block_ram)
         done = _run([yosys, "-q", "-l", "yosys.log", "-p", script], f"Yosys synth_xilinx of {unit}", work)
         cells = parse_stat((work / "stat.txt").read_text(encoding="utf-8"))
         sta = static_timing(work / "netlist.v", unit)
@@ -569,8 +574,7 @@ def synthesize(
         (ghdl_s, yosys_s),
         key,
         sta,
-        dsp,
-        block_ram,
+        script,
     )
     write_json_atomic(cached, report.to_json())
     return report
@@ -942,13 +946,7 @@ def _label(report: AreaReport) -> str:
 def _wrong_netlists(checks: Sequence[NetlistCheck]) -> str:
     """A warning naming every simulated netlist that does not give its bit-true model's decisions: the
     area of such a design is not that of one that computes the model."""
-    summaries = {id(c): netlist_summary(c) for c in checks}
-    wrong = [
-        c
-        for c in checks
-        if "512/512 decisions" not in summaries[id(c)]
-        or (c.top != "svm_rom" and "512/512 acc_o" not in summaries[id(c)])
-    ]
+    wrong = [c for c in checks if not _agreement(c).exact]
     if not wrong:
         return ""
     names = ", ".join(f"{c.arch} ({_check_family(c)})" for c in wrong)
@@ -1011,8 +1009,22 @@ def _check_family(check: NetlistCheck) -> str:
     return f"{check.top}, constants" if check.constants else check.top
 
 
-def netlist_summary(check: NetlistCheck, n_sv: int | None = None) -> str:
-    """One line: how the netlist simulation agrees with the design's bit-true model and its cycle formula."""
+@dataclass(frozen=True)
+class _Agreement:
+    """How a netlist simulation agrees with its design's bit-true model: windows with the same decision,
+    with the same ``acc_o`` (None for the ROM, which drives none), and the formula's cycles per window."""
+
+    decisions: int
+    accumulators: int | None
+    formula_cycles: int
+    reference: str  # the bit-true model's class name
+
+    @property
+    def exact(self) -> bool:
+        return self.decisions == _N_WINDOWS and self.accumulators in (None, _N_WINDOWS)
+
+
+def _agreement(check: NetlistCheck, n_sv: int | None = None) -> _Agreement:
     from harness.vision.fixedpoint import FixedPointModel
     from harness.vision.svr import load_model
     from harness.vision.windows import all_patterns
@@ -1026,15 +1038,20 @@ def netlist_summary(check: NetlistCheck, n_sv: int | None = None) -> str:
         reference = literal_model.LiteralModel.from_model(model)
         patterns = literal_model.binary_codes(patterns)
         expected = literal_model.cycles_per_window(n_sv, ARCHITECTURES[check.arch].neurons)
-    edges = int(np.sum(check.decisions == reference.classify(patterns)))
-    family = _check_family(check)
-    line = f"- {check.arch} ({family}, {check.simulator}): {edges}/512 decisions"
-    if check.top != "svm_rom":
-        line += f", {int(np.sum(check.accumulators == reference.decision(patterns)))}/512 acc_o values"
-    name = "LiteralModel" if check.top == LITERAL_TOP else "FixedPointModel"
+    decisions = int(np.sum(check.decisions == reference.classify(patterns)))
+    accumulators = None if check.top == "svm_rom" else int(np.sum(check.accumulators == reference.decision(patterns)))
+    return _Agreement(decisions, accumulators, expected, type(reference).__name__)
+
+
+def netlist_summary(check: NetlistCheck, n_sv: int | None = None) -> str:
+    """One line: how the netlist simulation agrees with the design's bit-true model and its cycle formula."""
+    a = _agreement(check, n_sv)
+    line = f"- {check.arch} ({_check_family(check)}, {check.simulator}): {a.decisions}/512 decisions"
+    if a.accumulators is not None:
+        line += f", {a.accumulators}/512 acc_o values"
     return (
-        line + f" equal to the bit-true model ({name}); cycles/window {check.cycles_per_window} "
-        f"(formula {expected}), latency {check.latency_cycles} cycles"
+        line + f" equal to the bit-true model ({a.reference}); cycles/window {check.cycles_per_window} "
+        f"(formula {a.formula_cycles}), latency {check.latency_cycles} cycles"
     )
 
 
