@@ -182,15 +182,6 @@ class LiteralModel:
         if not 1 <= self.n_sv <= max_sv <= MAX_SV_LIMIT:
             raise ValueError(f"{self.n_sv} support vectors do not fit a core of MAX_SV = {max_sv}")
         words = self.port_words()
-        offsets = {
-            "sv": [16 * (i // N_DIMS) + i % N_DIMS for i in range(len(words["sv"]))],
-            "alpha": range(len(words["alpha"])),
-            "exp": range(len(words["exp"])),
-            "regs": range(len(words["regs"])),
-        }
-        regions = {"sv": _REGION_SV, "alpha": _REGION_ALPHA, "exp": _REGION_EXP, "regs": _REGION_REG}
-        return [
-            (regions[name] << _OFFSET_BITS | offset, data)
-            for name in regions
-            for offset, data in zip(offsets[name], words[name], strict=True)
-        ]
+        sv = [(_REGION_SV << _OFFSET_BITS | 16 * (i // N_DIMS) + i % N_DIMS, w) for i, w in enumerate(words["sv"])]
+        regions = (("alpha", _REGION_ALPHA), ("exp", _REGION_EXP), ("regs", _REGION_REG))
+        return sv + [(region << _OFFSET_BITS | k, w) for name, region in regions for k, w in enumerate(words[name])]
