@@ -19,7 +19,7 @@ import sys
 import warnings
 from pathlib import Path
 
-__all__ = ["PINNED_LIBRARIES", "opencv_features_to_disable", "pin_simd", "warn_if_pinned_too_late"]
+__all__ = ["PINNED_LIBRARIES", "cpu_model", "opencv_features_to_disable", "pin_simd", "warn_if_pinned_too_late"]
 
 PINNED_LIBRARIES = ("numpy", "cv2")  # pinning is void once one of these has been imported
 _NUMPY_ABOVE_V3 = "X86_V4 AVX512_ICL AVX512_SPR"  # numpy 2.x's dispatch targets above x86-64-v3
@@ -29,16 +29,26 @@ _OPENBLAS_CORE = "Haswell"  # OpenBLAS's AVX2 kernels (what it already uses on A
 _OPENCV_ABOVE_AVX2 = {"AVX512-SKX": "avx512bw", "AVX512-CLX": "avx512_vnni", "AVX_VNNI": "avx_vnni"}
 
 
-def _cpu_flags(cpuinfo: Path = Path("/proc/cpuinfo")) -> set[str]:
-    """The first processor's flags in ``/proc/cpuinfo`` (empty where there is none: not Linux)."""
+def _cpuinfo_field(name: str, cpuinfo: Path = Path("/proc/cpuinfo")) -> str | None:
+    """The first processor's ``name`` line in ``/proc/cpuinfo``, after its colon (None where there is none)."""
     try:
         text = cpuinfo.read_text(encoding="utf-8", errors="replace")
     except OSError:
-        return set()
+        return None
     for line in text.splitlines():
-        if line.startswith("flags"):
-            return set(line.split(":", 1)[1].split())
-    return set()
+        if line.startswith(name):
+            return line.split(":", 1)[1].strip()
+    return None
+
+
+def _cpu_flags(cpuinfo: Path = Path("/proc/cpuinfo")) -> set[str]:
+    """The first processor's flags in ``/proc/cpuinfo`` (empty where there is none: not Linux)."""
+    return set((_cpuinfo_field("flags", cpuinfo) or "").split())
+
+
+def cpu_model() -> str:
+    """The CPU's model name from ``/proc/cpuinfo``, "unknown" where there is none."""
+    return _cpuinfo_field("model name") or "unknown"
 
 
 def opencv_features_to_disable(flags: set[str]) -> str:

@@ -91,19 +91,9 @@ def pytest_terminal_summary(terminalreporter) -> None:  # type: ignore[no-untype
 
     from numpy._core._multiarray_umath import __cpu_dispatch__, __cpu_features__
 
-    model = next(
-        (line.split(":", 1)[1].strip() for line in _cpuinfo_lines() if line.startswith("model name")), "unknown"
-    )
     flags = simd._cpu_flags()
     numpy_top = [t for t in __cpu_dispatch__ if __cpu_features__.get(t)] or ["baseline"]
     terminalreporter.write_line(
-        f"machine: {model} ({platform.machine()}), AVX-512 {'yes' if 'avx512f' in flags else 'no'}; "
+        f"machine: {simd.cpu_model()} ({platform.machine()}), AVX-512 {'yes' if 'avx512f' in flags else 'no'}; "
         f"numpy's highest kernels {numpy_top[-1]}; OPENBLAS_CORETYPE={os.environ.get('OPENBLAS_CORETYPE')}"
     )
-
-
-def _cpuinfo_lines() -> list[str]:
-    try:
-        return Path("/proc/cpuinfo").read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError:
-        return []

@@ -16,9 +16,14 @@ from harness import simd
 
 def test_cpu_flags_are_read_from_the_first_processor(tmp_path: Path) -> None:
     info = tmp_path / "cpuinfo"
-    info.write_text("processor\t: 0\nflags\t\t: fpu avx2 avx512f avx512bw\n\nprocessor\t: 1\nflags\t\t: fpu\n")
+    info.write_text(
+        "processor\t: 0\nmodel name\t: Some CPU\nflags\t\t: fpu avx2 avx512f avx512bw\n\n"
+        "processor\t: 1\nmodel name\t: Other\nflags\t\t: fpu\n"
+    )
     assert simd._cpu_flags(info) == {"fpu", "avx2", "avx512f", "avx512bw"}
     assert simd._cpu_flags(tmp_path / "missing") == set()
+    assert simd._cpuinfo_field("model name", info) == "Some CPU"
+    assert simd._cpuinfo_field("model name", tmp_path / "missing") is None
 
 
 def test_opencv_is_asked_to_disable_only_what_the_cpu_has() -> None:
