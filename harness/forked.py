@@ -29,10 +29,17 @@ _TASKS: Sequence[Task[Any]] = ()  # set in the parent just before forking, read 
 _QUEUE: Any = None
 
 
+_END = None  # the stage of the last report of a task: (None, index, 0), after all of its own reports
+
+
 def _child(index: int) -> Any:
     sink = _QUEUE
     report: Report | None = None if sink is None else (lambda stage, done, total: sink.put((stage, done, total)))
-    return _TASKS[index](report)
+    try:
+        return _TASKS[index](report)
+    finally:
+        if sink is not None:  # a queue's feeder thread sends in order: after this, the task has no report in flight
+            sink.put((_END, index, 0))
 
 
 def _as_worker() -> None:
@@ -65,23 +72,30 @@ def run_tasks(tasks: Sequence[Task[T]], workers: int, progress: Report | None = 
     try:
         with context.Pool(min(workers, len(tasks)), initializer=_as_worker) as pool:
             pending = [pool.apply_async(_child, (i,)) for i in range(len(tasks))]
-            while not all(p.ready() for p in pending):
-                _drain(_QUEUE, progress, timeout_s=0.2)
-            _drain(_QUEUE, progress, timeout_s=0.0)
+            ended: set[int] = set()
+            # a task's result can arrive before its last reports (they travel on the queue's own pipe):
+            # wait for its end marker too
+            while not all(p.ready() for p in pending) or (progress is not None and len(ended) < len(tasks)):
+                ended |= _drain(_QUEUE, progress, timeout_s=0.2)
             return [p.get() for p in pending]
     finally:
         _TASKS, _QUEUE = (), None
 
 
-def _drain(sink: Any, progress: Report | None, timeout_s: float) -> None:
-    """Pass queued progress reports on; wait up to ``timeout_s`` for the first one."""
+def _drain(sink: Any, progress: Report | None, timeout_s: float) -> set[int]:
+    """Pass queued progress reports on; wait up to ``timeout_s`` for the first one. Returns the indices
+    of the tasks whose end marker came."""
+    ended: set[int] = set()
     if sink is None or progress is None:
         time.sleep(timeout_s)
-        return
+        return ended
     try:
-        item = sink.get(timeout=timeout_s) if timeout_s > 0.0 else sink.get_nowait()
+        item = sink.get(timeout=timeout_s)
         while True:
-            progress(*item)
+            if item[0] is _END:
+                ended.add(int(item[1]))
+            else:
+                progress(*item)
             item = sink.get_nowait()
     except queue.Empty:
-        return
+        return ended

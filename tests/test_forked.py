@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from harness.forked import Report, can_fork, run_tasks
+from harness.forked import Report, Task, can_fork, run_tasks
 
 pytestmark = pytest.mark.skipif(not can_fork(), reason="needs fork (POSIX)")
 
@@ -42,6 +42,29 @@ def test_progress_of_every_task_reaches_the_parent() -> None:
     run_tasks([_task(k) for k in range(3)], 2, lambda stage, done, total: seen.append((stage, done, total)))
     for k in range(3):
         assert [s for s in seen if s[0] == f"task {k}"] == [(f"task {k}", step, 3) for step in (1, 2, 3)]
+
+
+N_CHATTY = 50
+
+
+def _chatty(k: int) -> Task[int]:
+    def task(report: Report | None) -> int:
+        for step in range(N_CHATTY):
+            if report is not None:
+                report(f"chatty {k} " + "x" * 200_000, step + 1, N_CHATTY)  # long: the feeder thread lags
+        return k
+
+    return task
+
+
+def test_no_report_is_lost_when_a_task_ends_right_after_its_last_one() -> None:
+    """A task's result can overtake its last progress reports (they go through the queue's feeder thread):
+    the parent waits for each task's end marker, so all reports of each arrive (without it, the last
+    ones of a task were dropped now and then: a flaky test_progress_of_every_task_reaches_the_parent)."""
+    seen: list[tuple[str, float, float]] = []
+    assert run_tasks([_chatty(k) for k in range(4)], 2, lambda *item: seen.append(item)) == [0, 1, 2, 3]
+    for k in range(4):
+        assert [s[1] for s in seen if s[0].startswith(f"chatty {k} ")] == list(range(1, N_CHATTY + 1))
 
 
 def test_a_failing_task_raises_in_the_parent() -> None:
