@@ -345,6 +345,49 @@ def hardware(
 
 
 @app.command()
+def processor(
+    scenario: Annotated[
+        str, typer.Argument(help=f"Scenario whose frames are timed: {_SCENARIO_HELP}.")
+    ] = DEFAULT_SCENARIO,
+    frames: Annotated[int, typer.Option("--frames", min=1, max=10000, help="Valid frames to time.")] = 60,
+    write: Annotated[
+        bool,
+        typer.Option("--write", help="Replace the committed processor model (harness/data/processor_a9.json)."),
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bars.")] = False,
+) -> None:
+    """Time the processor stages of a frame here (orthorectify, gray, Otsu, correlation: the harness's code on
+    SCENARIO's frames, one thread) and the calibration remap (the PYNQ-Z1's software remap), and print the
+    seconds per unit of work here and on the Cortex-A9 beside the committed model's."""
+    from harness.hw.processor import PROCESSOR_DATA, STAGES, load_processor, measure_processor
+    from harness.io.results import write_json_atomic
+
+    with _progress(quiet) as progress:
+        data = measure_processor(scenario, frames, progress)
+    committed = load_processor() if PROCESSOR_DATA.exists() else None  # absent: a first --write
+    factor = float(data["factor"])
+
+    def ns(seconds: float | None, digits: int) -> str:
+        return "-" if seconds is None else f"{1e9 * seconds:.{digits}f}"
+
+    rows = []
+    for stage in STAGES:
+        here = float(data["here_s_per_unit"][stage])
+        before = None if committed is None else committed.here_s_per_unit[stage]
+        a9_before = None if committed is None or before is None else committed.factor * before
+        rows.append((stage, ns(here, 3), ns(before, 3), ns(factor * here, 1), ns(a9_before, 1)))
+    rows.append(
+        ("factor (calibration remap)", "-", "-", f"{factor:.1f}", f"{committed.factor:.1f}" if committed else "-")
+    )
+    columns = ("stage", "ns/unit here", "ns/unit committed", "A9 ns/unit here", "A9 ns/unit committed")
+    _print_table("processor", columns, tuple(rows))
+    _out.print(f"units: {data['units']}; committed model: {committed.measured_on if committed else 'none'}")
+    if write:
+        write_json_atomic(PROCESSOR_DATA, data)
+        _out.print(f"written to [bold]{PROCESSOR_DATA}[/]")
+
+
+@app.command()
 def sweep(
     sweep_file: Annotated[
         str, typer.Argument(help="Sweep file (TOML), or the name of a shipped sweep (harness/sweeps/).")

@@ -11,7 +11,7 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -28,6 +28,7 @@ from harness.geo.frames import EnuFrame
 from harness.geo.source import TilePair, open_tiles, registration_sigma_m
 from harness.geo.tile import MapTile
 from harness.hw.dpr import DprCore, partial_bitstream_bytes
+from harness.hw.processor import ProcessorModel, load_processor, nominal_work
 from harness.hw.synth import SynthError, estimated_clock_ns
 from harness.hw.timing import ARCHITECTURES, Architecture
 from harness.navigation import (
@@ -45,7 +46,7 @@ from harness.sensors.camera import SCENE_RUNS_PER_WORKER, CameraFrame, CameraMod
 from harness.sensors.imu import ImuData, recorded_imu
 from harness.vision.avl import AvlConfig, AvlPipeline, MatchingGrid
 from harness.vision.edges import EdgeDetector, make_detector
-from harness.vision.edges.rtl import DPR_DETECTOR, architecture_of, is_literal, streamed_detector
+from harness.vision.edges.rtl import DPR_DETECTOR, RTL_PREFIX, architecture_of, is_literal, streamed_detector
 from harness.vision.matching import MatchConfig, Matcher
 from harness.vision.svr import SvrModel, load_model
 
@@ -359,6 +360,7 @@ def _run_mission(scenario: Scenario, progress: Progress | None, workers: int) ->
         with_gnss: NavRun = first[0][0]  # every vision run tests its fixes against it (solution separation)
         ins_only: NavRun = first[1][0]
         grid: MatchingGrid = first[2][0]
+        pipelines = _with_processor(scenario, pipelines, flown.tiles.reference, grid, renderer.model, poses)
         with clock.stage("camera"):
             frames = renderer.develop_all(run for run, _ in first[3:])
         sortie = Sortie(flown.tiles, flown.enu, flown.flight, renderer.model, frames, flown.recorded_imu)
@@ -528,6 +530,46 @@ def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
     )
     policy = "queue" if scenario.timing.busy_core == "queue" else "drop"
     return DprCore(latency, power, load, cfg.latency_budget_s, cfg.latency_budget_denied_s, policy), how
+
+
+def processor_model(scenario: Scenario) -> ProcessorModel | None:
+    """The processor the scenario's rtl-* pipelines run their other stages on (``timing.processor``,
+    with ``timing.processor_factor`` when given), or None for the classifier's time alone."""
+    timing = scenario.timing
+    if timing.processor == "none":
+        return None
+    model = load_processor()
+    return model if timing.processor_factor is None else replace(model, factor=timing.processor_factor)
+
+
+def _with_processor(
+    scenario: Scenario,
+    pipelines: list[PipelineSpec],
+    reference: MapTile,
+    grid: MatchingGrid,
+    camera: CameraModel,
+    poses: Sequence[TrajectoryPoint],
+) -> list[PipelineSpec]:
+    """The rtl-* pipelines with the processor's seconds per frame added to the classifier's: a nadir
+    frame at the median height on the matching grid, searched at the prediction's floor
+    (:func:`~harness.hw.processor.nominal_work`); the others unchanged."""
+    processor = processor_model(scenario)
+    if processor is None:
+        return pipelines
+    config = AvlConfig()
+    height = float(np.median([p.alt_m for p in poses]))
+    work = nominal_work(
+        camera.nadir_footprint_m(height), reference.gsd_m * grid.decimation, config.n_sigma, config.min_sigma_m
+    )
+    seconds, note = processor.frame_seconds(work), f" + {processor.describe(work)}"
+    out = []
+    for spec in pipelines:
+        if not spec.detector.name.startswith(RTL_PREFIX):
+            out.append(spec)
+            continue
+        core = None if spec.dpr is None else replace(spec.dpr, processor_s=seconds)
+        out.append(replace(spec, latency_s=spec.latency_s + seconds, timing=spec.timing + note, dpr=core))
+    return out
 
 
 def _pipelines(scenario: Scenario, camera: CameraModel) -> list[PipelineSpec]:

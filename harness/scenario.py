@@ -449,8 +449,10 @@ class TimingConfig(_Strict):
     """How long a visual fix takes to reach the filter, per kind of pipeline.
 
     Software detectors use a fixed latency (so results do not depend on the machine; the
-    measured wall time is reported beside it). RTL detectors use cycles per window (measured
-    in simulation) x clock period x windows per camera frame, plus the DPR run time.
+    measured wall time is reported beside it). RTL detectors use the cycles of a camera frame
+    (measured in simulation) x clock period, plus the DPR run time, plus (``processor``) the
+    frame's orthorectification, gray, Otsu and correlation on the ZYNQ's Cortex-A9
+    (:mod:`harness.hw.processor`).
     """
 
     software_latency_s: float = Field(0.05, ge=0.0, le=30.0, description="latency of a software fix, s")
@@ -473,6 +475,20 @@ class TimingConfig(_Strict):
         description="rtl-* pipelines of the binary cores: push every N-th frame pixel by pixel through the VHDL "
         "streaming wrapper in GHDL (0 = never; classify from the 512-window characterisation); the rtl-*-literal "
         "ones and rtl-dpr have no streaming wrapper and always use their characterisation",
+    )
+    processor: Literal["none", "cortex-a9"] = Field(
+        "none",
+        description="rtl-* pipelines: 'none', the classifier's time alone (as the paper's latencies count it, and "
+        "as the software pipelines' fixed latency leaves the processor out), or 'cortex-a9': plus the processor "
+        "stages around it (orthorectify, gray, Otsu, correlation) on the ZYNQ's Cortex-A9, measured software "
+        "time x a calibrated factor (harness processor)",
+    )
+    processor_factor: float | None = Field(
+        None,
+        gt=0.0,
+        le=1e4,
+        description="processor = 'cortex-a9': processor seconds per second measured on the reference machine; "
+        "default: the committed calibration on the PYNQ-Z1's software remap (an upper bound)",
     )
     busy_core: Literal["drop", "queue", "unlimited"] = Field(
         "drop",

@@ -188,7 +188,7 @@ def test_cache_lists_its_items_with_their_sizes_and_clears_them(tmp_path: Path) 
     assert cache.is_dir() and not any(cache.iterdir())
 
 
-@pytest.mark.parametrize("command", ["run", "reproduce", "hardware", "train", "accuracy", "synth"])
+@pytest.mark.parametrize("command", ["run", "reproduce", "hardware", "train", "accuracy", "synth", "processor"])
 def test_every_command_that_draws_progress_offers_quiet(command: str, tmp_path: Path) -> None:
     proc = _harness(command, "--help", cwd=tmp_path)
     assert proc.returncode == 0 and "--quiet" in proc.stdout
@@ -276,10 +276,22 @@ def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
     }
     cores = ("N1", "N3", "N9", "ROM", "N1 literal", "N3 literal", "N9 literal")
     ours = {arch: f"{arch}, our clock" for arch in (*cores, "DPR literal N1 / N3")}
-    assert set(rows) == {*ours, *ours.values()}
+    a9 = {arch: f"{arch}, with A9 stages" for arch in ours}
+    assert set(rows) == {*ours, *ours.values(), *a9.values()}
     dpr = rows.pop("DPR literal N1 / N3"), rows.pop("DPR literal N1 / N3, our clock")
+    dpr_a9 = rows.pop(a9["DPR literal N1 / N3"])
     header = next(line for line in page.splitlines() if line.startswith("| architecture"))
     column = {name.strip(): i for i, name in enumerate(header.split("|"))}
+    latency, used = column["latency per frame (ms)"], column["frames processed / dropped"]
+    stages_ms = float(
+        re.search(r"\+ Cortex-A9 .*? ([\d.]+) ms \(orthorectify", rows[a9["N9"]][column["timing model"]]).group(1)
+    )
+    assert stages_ms > 10.0  # the processor stages: tens to hundreds of ms
+    for arch in cores:  # the same stages added to every core's classifier, which then keeps up with fewer frames
+        with_a9 = rows.pop(a9[arch])
+        assert float(with_a9[latency]) == pytest.approx(float(rows[arch][latency]) + stages_ms, abs=0.06)
+        assert int(with_a9[used].split("/")[0]) <= int(rows[arch][used].split("/")[0])
+    assert f"+ Cortex-A9 (ZYNQ-7020 PS, 650 MHz) {stages_ms:.1f} ms" in dpr_a9[column["timing model"]]
     formula = {"N1": 528, "N3": 180, "N9": 64, "ROM": 1, "N1 literal": 531, "N3 literal": 183, "N9 literal": 67}
     for arch in rows:
         assert int(rows[arch][2]) == formula[arch.split(",")[0]]  # 58 x 9 / N + 6 (binary), + 9 (literal)

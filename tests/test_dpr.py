@@ -138,3 +138,14 @@ def test_the_timing_model_takes_the_cycles_the_simulations_measured(monkeypatch:
     core, words = _dpr_core(scenario, camera)  # the region holds the paper-literal datapaths
     assert core.latency_s == pytest.approx({"N1": (1007 * tokens + 99) * 50e-9, "N3": (407 * tokens + 99) * 120e-9})
     assert "N1 76800 tokens (320 x 240) x 1007 + 99 cycles x 50 ns" in words and "N3 76800 tokens" in words
+
+
+def test_the_processor_stages_occupy_the_core_and_count_against_the_budget() -> None:
+    capture = np.array([0.0, 1.0, 2.0])
+    alone = dpr_schedule(capture, np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1")
+    assert alone.architecture == ["N1", "N1", "N1"] and np.allclose(alone.arrival_s, capture + 0.8)
+    # 0.3 s of the processor: N1's 0.8 s no longer fits the 0.9 s budget, N3's 0.5 s does
+    loaded = dpr_schedule(capture, np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1", processor_s=0.3)
+    assert loaded.architecture == ["N3", "N3", "N3"] and loaded.reconfigurations == 1
+    assert np.allclose(loaded.arrival_s, [0.2 + 0.5 + 0.3, 1.8, 2.8])  # the load, the classifier, the processor
+    assert np.allclose(loaded.busy_s, 0.5) and loaded.processor_s == 0.3  # busy: the classifier's part

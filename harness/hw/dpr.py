@@ -82,6 +82,7 @@ class DprSchedule:
     busy_s: np.ndarray
     reconfigurations: int
     reconfiguration_s: float
+    processor_s: float = 0.0  # the processor's seconds per processed frame, besides busy_s
 
 
 def dpr_schedule(
@@ -93,12 +94,15 @@ def dpr_schedule(
     *,
     policy: str = "drop",
     initial: str | None = None,
+    processor_s: float = 0.0,
 ) -> DprSchedule:
     """Run :func:`select_architecture` over frames captured at ``capture_s`` (s, increasing), frame k
     with latency budget ``budget_s[k]`` (s), on one core: a frame captured while the core is busy is
     dropped (``policy`` "drop") or waits its turn ("queue"); a frame that needs another architecture
     first loads it, ``load_s[arch]`` seconds. The region starts with ``initial`` (default: the first
-    frame's choice, loaded before the flight)."""
+    frame's choice, loaded before the flight). Each processed frame also takes ``processor_s`` of the
+    processor's stages around the classifier (:mod:`harness.hw.processor`): the budget is compared with
+    both, ``busy_s`` keeps the classifier's part."""
     if policy not in ("drop", "queue"):
         raise ValueError(f"unknown busy-core policy {policy!r} for a DPR core; use 'drop' or 'queue'")
     for arch in latency_s:
@@ -113,16 +117,16 @@ def dpr_schedule(
         if policy == "drop" and t < free:
             continue
         start = max(t, free)
-        choice = select_architecture(latency_s, power_w, float(budget_s[k]))
+        choice = select_architecture(latency_s, power_w, float(budget_s[k]) - processor_s)
         if loaded is None:
             loaded = choice
         elif choice != loaded:
             start += load_s[choice]
             switches, switching_s, loaded = switches + 1, switching_s + load_s[choice], choice
         busy[k] = latency_s[choice]
-        free = arrival[k] = start + busy[k]
+        free = arrival[k] = start + busy[k] + processor_s
         held[k] = choice
-    return DprSchedule(arrival, held, busy, switches, switching_s)
+    return DprSchedule(arrival, held, busy, switches, switching_s, processor_s)
 
 
 GNSS_PRESENT_S = 1.0  # a DPR core counts GNSS as present while a position arrived within this many seconds
@@ -132,7 +136,8 @@ GNSS_PRESENT_S = 1.0  # a DPR core counts GNSS as present while a position arriv
 class DprCore:
     """A reconfigurable core: per candidate architecture its classifier seconds per frame, its power
     (W) and the seconds to load its partial bitstream; the latency budgets with and without GNSS (s);
-    what happens to a frame captured while the core is busy ("drop" or "queue")."""
+    what happens to a frame captured while the core is busy ("drop" or "queue"); the processor's
+    seconds per frame around the classifier."""
 
     latency_s: dict[str, float]
     power_w: dict[str, float]
@@ -140,6 +145,7 @@ class DprCore:
     budget_s: float
     budget_denied_s: float
     policy: str = "drop"
+    processor_s: float = 0.0
 
     def schedule(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprSchedule:
         """:func:`dpr_schedule` over frames captured at ``capture_s`` (s), each with the denied budget
@@ -149,4 +155,12 @@ class DprCore:
         last = np.full(capture_s.shape, -np.inf)
         last[before > 0] = gnss_s[before[before > 0] - 1]
         budget = np.where(capture_s - last > GNSS_PRESENT_S, self.budget_denied_s, self.budget_s)
-        return dpr_schedule(capture_s, budget, self.latency_s, self.power_w, self.load_s, policy=self.policy)
+        return dpr_schedule(
+            capture_s,
+            budget,
+            self.latency_s,
+            self.power_w,
+            self.load_s,
+            policy=self.policy,
+            processor_s=self.processor_s,
+        )

@@ -30,7 +30,9 @@ from harness.vision.edges.rtl import DPR_DETECTOR, detector_name
 __all__ = ["hardware_markdown", "hardware_table"]
 
 
-_CLOCKS = {"paper": "", "estimate": ", our clock"}  # timing.clock -> the rows' label suffix
+# (timing.clock, timing.processor) -> the rows' label suffix: the classifier alone at the paper's clocks and
+# at ours, then at the paper's with the Cortex-A9 stages around it
+_FLIGHTS = {("paper", "none"): "", ("estimate", "none"): ", our clock", ("paper", "cortex-a9"): ", with A9 stages"}
 _COLUMNS = (
     "architecture",
     "cycles/window",
@@ -58,14 +60,15 @@ _CORES = [
 
 
 def hardware_table(scenario_path: str | Path, progress: Progress | None = None) -> tuple[Table, str]:
-    """Fly the scenario with every rtl-* pipeline (binary and paper-literal) and the DPR core, once at the
-    paper's clocks and once at our estimated ones (``timing.clock``); return the table and the scenario's
-    description."""
+    """Fly the scenario with every rtl-* pipeline (binary and paper-literal) and the DPR core: the classifier
+    alone at the paper's clocks and at our estimated ones (``timing.clock``), then at the paper's clocks
+    with the processor stages (``timing.processor``); return the table and the scenario's description."""
     base = load_scenario(scenario_path)
     names = [*(detector_name(arch, literal) for arch, literal in _CORES), DPR_DETECTOR]
     rows = []
-    for clock, suffix in _CLOCKS.items():
-        scenario = base.with_overrides({"pipelines": {"compare": names}, "timing": {"clock": clock}})
+    for (clock, processor), suffix in _FLIGHTS.items():
+        timing = {"clock": clock, "processor": processor}
+        scenario = base.with_overrides({"pipelines": {"compare": names}, "timing": timing})
         rows += _architecture_rows(scenario, run_mission(scenario, progress), suffix)
     return Table.build(_COLUMNS, rows), f"`{scenario_path}` (hash {base.content_hash()}, seed {base.seed})"
 
@@ -106,7 +109,7 @@ def _architecture_rows(scenario: Scenario, result: MissionResult, suffix: str) -
     # at the paper's period and power with DPR (both given for every DPR candidate)
     energy = [_paper_frame_energy_j(name, dpr_frame[name], True, with_run_time=False) or 0.0 for name in held]
     label = f"DPR literal {' / '.join(candidates)}{suffix}"
-    mean_busy = float(np.mean(schedule.busy_s[schedule.busy_s > 0])) if held else 0.0
+    mean_busy = float(np.mean(schedule.busy_s[schedule.busy_s > 0])) + schedule.processor_s if held else 0.0
     rows.append(
         _row(
             label,
@@ -215,7 +218,14 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
         "W x H tokens x its cycles per window plus the same fill. Cycles per window (column 2) are measured by "
         "the GHDL cosimulation of each core on the 512 windows back to back (`harness.hw.cosim.characterise`); "
         "the tests check both against the formulas of `harness/hw/timing.py` and `harness/hw/literal_model.py`. "
-        "The latency counts the classifier only, not orthorectification, binarisation or correlation. "
+        "The rows without a suffix and those at our clock count the classifier only, as the paper's latencies "
+        'do; the rows "with A9 stages" add the processor stages around it (orthorectification, gray, Otsu and '
+        "correlation on the ZYNQ's Cortex-A9, `timing.processor`, `harness/hw/processor.py`): their seconds "
+        "measured on a reference machine with the harness's own code, times a factor calibrated on the one "
+        "public software figure for the Z-7020's Cortex-A9 found (Xilinx's PYNQ-Z1 notebook: OpenCV `remap` of "
+        "1920 x 1080 gray frames at 1.285 frames/s, HDMI frame reads and writes included, so an upper bound), "
+        "for a nadir frame searched at the prediction's floor (wider windows cost more; the timing-model column "
+        "gives the stages' milliseconds). "
         "Each pipeline has one core "
         f'(`timing.busy_core` = "{policy}"; with "drop" a frame captured while the core is still busy with '
         'the previous one is dropped, with "queue" it waits). Area from `harness synth` (Yosys synth_xilinx, '
@@ -236,7 +246,8 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
         "model first, and its writes would be counted too).\n\n"
         "The DPR rows are one reconfigurable region (`rtl-dpr`, `[dpr]` of the scenario, `harness/hw/dpr.py`) "
         "holding one of the paper-literal candidates at a time, chosen per frame like the paper's Sel_NeuronMode: the "
-        "lowest-power candidate (the paper's power with DPR) whose classifier latency fits the frame's budget "
+        "lowest-power candidate (the paper's power with DPR) whose classifier latency (with A9 stages: plus the "
+        "processor's) fits the frame's budget "
         "(one while GNSS positions arrive, a tighter one when none came in the last second), else the fastest; "
         "at the paper's clock periods with DPR (N1 50 ns, N3 120 ns, N9 100 ns) or ours. A switch first loads "
         "the partial bitstream through the configuration port (the region's share of the XC7Z020 bitstream, or "
