@@ -40,6 +40,7 @@ import numpy as np
 
 from harness.errors import HarnessError
 from harness.resources import packaged_dir
+from harness.simd import cpu_model
 
 __all__ = [
     "PROCESSOR_DATA",
@@ -217,7 +218,7 @@ def measure_processor(
         "here_s_per_unit": {stage: statistics.median(v) for stage, v in per_unit.items()},
         "units": {"correlation": "DFT point", **{s: "template pixel" for s in STAGES if s != "correlation"}},
         "frames_timed": len(per_unit["correlation"]),
-        "measured_on": f"{platform.processor() or platform.machine()} ({_cpu_model()}), OpenCV {cv2.__version__}, "
+        "measured_on": f"{platform.machine()} ({cpu_model()}), OpenCV {cv2.__version__}, "
         f"{date.today().isoformat()}, scenario {scenario.name}",
         "calibration": {
             "source": _PYNQ_SOURCE,
@@ -234,14 +235,3 @@ def _binarise(gray: np.ndarray, seen: np.ndarray) -> np.ndarray:
     from harness.vision.preprocess import otsu_threshold
 
     return np.asarray(gray > otsu_threshold(gray, inner_mask(seen)))
-
-
-def _cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo, or the platform's description."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.platform()
