@@ -608,8 +608,9 @@ def synth(
         typer.Option(
             "--simulate",
             help="Also simulate each netlist on the 512 windows (Verilator or Icarus; cached, and shown by later "
-            "runs without --simulate), and with Verilator count its net toggles for the energy estimate (the "
-            "paper-literal cores' toggle counts take several minutes each).",
+            "runs without --simulate), and with Verilator count its net toggles for the energy estimate on eight "
+            "rows of windows of the default scenario's middle camera frame (the paper-literal cores' toggle "
+            "counts take 8 to 10 minutes each).",
         ),
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress spinner.")] = False,

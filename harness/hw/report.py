@@ -131,14 +131,13 @@ def _estimated_frame_energy(held: Sequence[str], tokens: int, literal: bool) -> 
     """The estimate of :mod:`harness.hw.power` per processed frame, mJ, as a range: the mean over the
     frames, each classified by the architecture ``held`` for it, of ``tokens`` windows; "-" until
     ``harness synth --simulate`` has counted the netlists' toggles (it is read from its cache: the first
-    count takes 30 to 50 s per binary netlist, 5 to 8 min per literal one). ``literal``: the paper-literal
-    datapath's toggles, counted on its constant-model netlist (the loadable one's testbench writes the
-    model first, and those writes would be counted too)."""
+    count takes 30 to 60 s per binary netlist, 8 to 10 min per literal one). ``literal``: the loadable
+    paper-literal datapath's toggles, its model load left out."""
     if not held or shutil.which("verilator") is None:  # without it no count can have been made
         return "-"
     per_window = {}
     for arch in set(held):
-        activity = cached_toggle_activity(arch, literal=literal, constants=literal)
+        activity = cached_toggle_activity(arch, literal=literal)
         if activity is None:
             return "-"
         per_window[arch] = activity.energy_per_window_j()
@@ -239,11 +238,11 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
         "clock the row flies at (dynamic power, proportional to the clock), x the frames processed for the flight. "
         "It is the paper's figure for its own design applied to our cycle counts, not a power estimate of ours; "
         "the ROM has no paper figure. The estimate column is ours, first-order: each netlist's net toggles per "
-        "window (Verilator's toggle coverage of its netlist simulation) x an energy per toggle calibrated on the "
-        "paper's power at Vivado's default toggle rate, a range (`harness/hw/power.py`, `results/hw_area.md`), "
-        'read from the counts `harness synth --simulate` made ("-" before it has run); for '
-        "the paper-literal rows counted on the constant-model netlist (the loadable one's testbench writes the "
-        "model first, and its writes would be counted too).\n\n"
+        "window of a real camera frame (Verilator's toggle coverage of its netlist simulation on eight rows of "
+        "windows of this scenario's middle frame) x an energy per toggle calibrated on the paper's power at "
+        "Vivado's default toggle rate, a range (`harness/hw/power.py`, `results/hw_area.md`), read from the "
+        'counts `harness synth --simulate` made ("-" before it has run); for the paper-literal rows on the '
+        "loadable netlist the pipelines fly, its model load left out (counted apart in `results/hw_area.md`).\n\n"
         "The DPR rows are one reconfigurable region (`rtl-dpr`, `[dpr]` of the scenario, `harness/hw/dpr.py`) "
         "holding one of the paper-literal candidates at a time, chosen per frame like the paper's Sel_NeuronMode: the "
         "lowest-power candidate (the paper's power with DPR) whose classifier latency (with A9 stages: plus the "

@@ -672,37 +672,36 @@ class NetlistCheck:
 
 N_WINDOWS = 512
 _WINDOW_BITS = 9 * literal_model.WORD_BITS  # svm_literal's window_i: nine 18-bit pixels
-_SIM_CYCLE_LIMIT = 1_000_000  # the testbench gives up after this many clock cycles
+_SIM_CYCLE_LIMIT = 1_000_000  # the testbench gives up after this many clock cycles,
+_SIM_CYCLES_PER_WINDOW = 2_000  # and this many more per window offered
 
 
-def _testbench(top: str, acc_bits: int, writes: int = 0) -> str:
-    """A Verilog testbench offering windows 0..511 back to back; prints T (taken) and R (result) lines with cycles.
+def _testbench(top: str, acc_bits: int, writes: int = 0, windows: int = N_WINDOWS) -> str:
+    """A Verilog testbench offering the ``windows`` words of ``windows.hex`` back to back; prints T (taken)
+    and R (result) lines with cycles. ``+windows=N`` on the command line offers the first N only; with N = 0
+    the run ends once the model is written.
 
-    For ``svm_literal`` it first writes the model, ``writes`` words of ``model.hex`` (addr_i << 18 |
-    data_i per line; none for a constant-model core), through the write port, then offers the 162-bit
-    words of ``windows.hex``.
+    A binary core's words are 9-bit pattern indices, ``svm_literal``'s the 162-bit windows of nine 18-bit
+    pixels. For ``svm_literal`` the testbench first writes the model, ``writes`` words of ``model.hex``
+    (addr_i << 18 | data_i per line; none for a constant-model core), through the write port.
     """
     literal = top == LITERAL_TOP
+    word_bits = _WINDOW_BITS if literal else 9
     ports = "\n    .state_o()," if top in ("svm_core", LITERAL_TOP) else ""
     ports += "\n    .we_i(we), .addr_i(word[33:18]), .data_i(word[17:0])," if literal else ""
-    memories = ""
-    if literal:
-        memories = (
-            f'  reg [{_WINDOW_BITS - 1}:0] windows [0:{N_WINDOWS - 1}];\n  initial $readmemh("windows.hex", windows);\n'
-        )
+    memories = f'  reg [{word_bits - 1}:0] windows [0:{windows - 1}];\n  initial $readmemh("windows.hex", windows);\n'
     if writes:
         memories += f'  reg [33:0] model [0:{writes - 1}];\n  initial $readmemh("model.hex", model);\n'
-
-    window = "windows[taken[8:0]]" if literal else "taken[8:0]"
     return f"""`timescale 1ns/1ps
 module tb;
   reg clk = 1'b0, rst = 1'b1, valid = 1'b0, we = 1'b0;
-  reg [{(_WINDOW_BITS if literal else 9) - 1}:0] win = 0;
+  reg [{word_bits - 1}:0] win = 0;
   reg [33:0] word = 0;
   wire ready, vo, edge_bit;
   wire [{acc_bits - 1}:0] acc;
-  integer cycle = 0, taken = 0, got = 0, wrote = 0;
-{memories}  {top} dut (
+  integer cycle = 0, taken = 0, got = 0, wrote = 0, offered = {windows};
+{memories}  initial if ($value$plusargs("windows=%d", offered) && offered > {windows}) offered = {windows};
+  {top} dut (
     .clk_i(clk), .rst_i(rst), .window_i(win), .valid_i(valid),{ports}
     .ready_o(ready), .valid_o(vo), .edge_o(edge_bit), .acc_o(acc)
   );
@@ -711,8 +710,8 @@ module tb;
     rst <= cycle < 3;
     we <= cycle >= 3 && wrote < {writes};
     {"word <= model[wrote];" if writes else ""}
-    valid <= cycle >= 3 && wrote >= {writes} && taken < {N_WINDOWS};
-    win <= {window};
+    valid <= cycle >= 3 && wrote >= {writes} && taken < offered;
+    win <= windows[taken < {windows} ? taken : 0];
   end
   always @(posedge clk) begin  // sample what the design samples at this edge
     cycle <= cycle + 1;
@@ -724,9 +723,10 @@ module tb;
     if (vo) begin
       $display("R %0d %0d %0d %0d", got, edge_bit, $signed(acc), cycle);
       got <= got + 1;
-      if (got == {N_WINDOWS - 1}) $finish;
+      if (got == offered - 1) $finish;
     end
-    if (cycle > {_SIM_CYCLE_LIMIT}) begin
+    if (offered == 0 && cycle > 3 && wrote >= {writes}) $finish;
+    if (cycle > {_SIM_CYCLE_LIMIT + _SIM_CYCLES_PER_WINDOW * windows}) begin
       $display("TIMEOUT");
       $finish;
     end
@@ -735,18 +735,22 @@ endmodule
 """
 
 
-def _literal_inputs(work: Path, max_sv: int, loadable: bool) -> int:
-    """Write ``windows.hex`` (the 512 binary windows as Q2.16 pixels) into ``work`` and, for a ``loadable``
-    core, ``model.hex`` (the shipped model's words for ``max_sv`` support vectors); return the number of words."""
+def _testbench_inputs(work: Path, codes: np.ndarray, literal: bool, max_sv: int, loadable: bool) -> int:
+    """Write ``windows.hex`` into ``work``: the windows of pattern indices ``codes`` (9-bit indices, or for
+    the paper-literal datapath as Q2.16 pixels) and, for a ``loadable`` core, ``model.hex`` (the shipped
+    model's words for ``max_sv`` support vectors); return the number of model words."""
     from harness.vision.svr import load_model
     from harness.vision.windows import all_patterns
 
-    words = literal_model.LiteralModel.from_model(load_model()).writes(max_sv) if loadable else []
-    if words:
-        (work / "model.hex").write_text("".join(f"{a << 18 | d:09x}\n" for a, d in words), encoding="utf-8")
-    windows = literal_model.window_words(literal_model.binary_codes(all_patterns()))
-    (work / "windows.hex").write_text("".join(f"{w:041x}\n" for w in windows), encoding="utf-8")
-    return len(words)
+    if literal:
+        words = literal_model.window_words(literal_model.binary_codes(all_patterns()[codes]))
+        (work / "windows.hex").write_text("".join(f"{w:041x}\n" for w in words), encoding="utf-8")
+    else:
+        (work / "windows.hex").write_text("".join(f"{int(c):03x}\n" for c in codes), encoding="utf-8")
+    writes = literal_model.LiteralModel.from_model(load_model()).writes(max_sv) if literal and loadable else []
+    if writes:
+        (work / "model.hex").write_text("".join(f"{a << 18 | d:09x}\n" for a, d in writes), encoding="utf-8")
+    return len(writes)
 
 
 def _cell_models() -> Path:
@@ -842,13 +846,15 @@ def simulate_netlist(
 @dataclass(frozen=True)
 class TestbenchRun:
     """One run of the netlist testbench (:func:`_testbench`): what it printed, and with toggle coverage
-    the text of Verilator's ``coverage.dat``."""
+    the text of Verilator's ``coverage.dat`` and ``load_coverage``, that of a second run of the same build
+    that stopped after reset and the model's writes (their own toggles)."""
 
     report: AreaReport
     simulator: str
     output: str
     coverage: str | None
     wall_s: float  # compile + run
+    load_coverage: str | None = None
 
     def results(self) -> list[list[int]]:
         """The testbench's result lines ``R index edge acc cycle``, each as ``[index, edge, acc, cycle]``."""
@@ -876,9 +882,16 @@ int main(int argc, char** argv) {
 """
 
 
-def run_testbench(report: AreaReport, simulator: str, *, coverage: bool = False) -> TestbenchRun:
-    """Compile and run the netlist testbench of ``report``'s design with ``simulator`` (``coverage``:
-    Verilator with toggle coverage of every net)."""
+def run_testbench(
+    report: AreaReport,
+    simulator: str,
+    *,
+    coverage: bool = False,
+    codes: np.ndarray | None = None,
+) -> TestbenchRun:
+    """Compile and run the netlist testbench of ``report``'s design with ``simulator`` on the windows of
+    pattern indices ``codes`` in turn (by default 0..511); ``coverage``: Verilator with toggle coverage of
+    every net, and a run that stops once the model is written (:attr:`TestbenchRun.load_coverage`)."""
     arch = report.arch
     literal = report.top == LITERAL_TOP
     netlist = _netlist_path(report.arch, report.top, report.key)
@@ -888,15 +901,19 @@ def run_testbench(report: AreaReport, simulator: str, *, coverage: bool = False)
         raise SynthError(f"netlist simulation drives svm_core, svm_rom or {LITERAL_TOP}, not {report.top}")
     if coverage and simulator != "verilator":
         raise SynthError("toggle coverage needs Verilator")
+    codes = np.arange(N_WINDOWS) if codes is None else np.asarray(codes)
     tool = _require(simulator)
     text = netlist.read_text(encoding="utf-8")
     width = re.search(r"output (?:signed )?\[(\d+):0\] acc_o;", text)
     if width is None:
         raise SynthError(f"{netlist}: no acc_o output")
+    load_counts = None
     with tempfile.TemporaryDirectory(prefix=f"sim-{report.arch}-", dir=_synth_folder()) as tmp:
         work = Path(tmp)
-        writes = _literal_inputs(work, int(report.generics["MAX_SV"]), not _constants(report)) if literal else 0
-        (work / "tb.v").write_text(_testbench(report.top, int(width.group(1)) + 1, writes), encoding="utf-8")
+        max_sv = int(report.generics.get("MAX_SV", 0))
+        writes = _testbench_inputs(work, codes, literal, max_sv, not _constants(report))
+        bench = _testbench(report.top, int(width.group(1)) + 1, writes, len(codes))
+        (work / "tb.v").write_text(bench, encoding="utf-8")
         sources = ["tb.v", str(netlist), str(_cell_models())]
         start = time.perf_counter()
         if simulator == "verilator":
@@ -909,6 +926,9 @@ def run_testbench(report: AreaReport, simulator: str, *, coverage: bool = False)
             else:
                 flags.append("--binary")
             _run([tool, *flags, "-Mdir", "obj", *sources], "Verilator build of the netlist", work)
+            if coverage:
+                _run([str(work / "obj" / "Vtb"), "+windows=0"], "Verilator run of the model load", work)
+                load_counts = (work / "coverage.dat").read_text(encoding="utf-8")
             out = _run([str(work / "obj" / "Vtb")], "Verilator run of the netlist", work).stdout
         else:
             _run([tool, "-g2012", "-o", "sim.vvp", *sources], "Icarus Verilog build of the netlist", work)
@@ -916,8 +936,8 @@ def run_testbench(report: AreaReport, simulator: str, *, coverage: bool = False)
         wall = time.perf_counter() - start
         counts = (work / "coverage.dat").read_text(encoding="utf-8") if coverage else None
     if "TIMEOUT" in out:
-        raise SynthError(f"{report.arch} netlist: no result for every window in {_SIM_CYCLE_LIMIT} cycles")
-    return TestbenchRun(report, simulator, out, counts, wall)
+        raise SynthError(f"{report.arch} netlist: no result for each of the {len(codes)} windows in time")
+    return TestbenchRun(report, simulator, out, counts, wall, load_counts)
 
 
 def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
@@ -1258,11 +1278,11 @@ def area_page(
             checks.append(check)
     from harness.hw.power import cached_toggle_activity, toggle_activity  # imports this module
 
-    # the toggle counts: of the binary cores and of the constant-model literal ones (nothing written)
-    measured = [(n, literal, constants) for n, literal, constants, dsp in designs if dsp and (constants or not literal)]
+    # the toggle counts: of the binary cores and of the loadable literal ones, which the rtl-* pipelines fly
+    measured = [(n, literal, constants) for n, literal, constants, dsp in designs if dsp and not constants]
     activities = []
     for name, literal, constants in measured:
-        what = " (paper-literal datapath, constants)" if literal else ""
+        what = " (paper-literal datapath)" if literal else ""
         report(f"counting the {name}{what} netlist's toggles")
         if simulate and shutil.which("verilator"):  # toggle coverage is Verilator's
             activities.append(toggle_activity(name, literal=literal, constants=constants, use_cache=not force))
