@@ -107,6 +107,7 @@ class PipelineSpec:
     latency_s: float  # the classifier's seconds per frame (a DPR core: its slowest candidate's)
     timing: str
     dpr: DprCore | None = None  # the rtl-dpr pipeline's reconfigurable core
+    processor: ProcessorModel | None = None  # the processor of the stages around the classifier (rtl-*)
 
 
 @dataclass
@@ -392,6 +393,7 @@ def _run_mission(scenario: Scenario, progress: Progress | None, workers: int) ->
                         with_gnss.solution,
                         stage_progress(report, f"vision {spec.name}"),
                         dpr=spec.dpr,
+                        processor=spec.processor,
                     )
                 return run, own.seconds
 
@@ -550,9 +552,10 @@ def _with_processor(
     camera: CameraModel,
     poses: Sequence[TrajectoryPoint],
 ) -> list[PipelineSpec]:
-    """The rtl-* pipelines with the processor's seconds per frame added to the classifier's: a nadir
-    frame at the median height on the matching grid, searched at the prediction's floor
-    (:func:`~harness.hw.processor.nominal_work`); the others unchanged."""
+    """The rtl-* pipelines with the processor of their other stages: each frame takes its seconds for
+    its own work (:class:`~harness.hw.processor.FrameWork`); a DPR policy expects a nominal frame's, a
+    nadir frame at the median height on the matching grid, searched at the prediction's floor
+    (:func:`~harness.hw.processor.nominal_work`), which the timing note gives; the others unchanged."""
     processor = processor_model(scenario)
     if processor is None:
         return pipelines
@@ -561,14 +564,14 @@ def _with_processor(
     work = nominal_work(
         camera.nadir_footprint_m(height), reference.gsd_m * grid.decimation, config.n_sigma, config.min_sigma_m
     )
-    seconds, note = processor.frame_seconds(work), f" + {processor.describe(work)}"
+    note = f" + {processor.describe(work)} for a nominal frame, each frame its own work"
     out = []
     for spec in pipelines:
         if not spec.detector.name.startswith(RTL_PREFIX):
             out.append(spec)
             continue
-        core = None if spec.dpr is None else replace(spec.dpr, processor_s=seconds)
-        out.append(replace(spec, latency_s=spec.latency_s + seconds, timing=spec.timing + note, dpr=core))
+        core = None if spec.dpr is None else replace(spec.dpr, processor_s=processor.frame_seconds(work))
+        out.append(replace(spec, timing=spec.timing + note, dpr=core, processor=processor))
     return out
 
 

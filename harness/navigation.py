@@ -34,6 +34,7 @@ from harness.fusion.ekf import (
 from harness.geo.frames import EnuFrame
 from harness.geo.source import registration_sigma_m
 from harness.hw.dpr import DprCore, DprSchedule
+from harness.hw.processor import FrameWork, ProcessorModel
 from harness.rng import generator
 from harness.scenario import Scenario
 from harness.sensors.baro import BaroData, simulate_baro
@@ -50,6 +51,7 @@ __all__ = [
     "Sensors",
     "NavRun",
     "simulate_sensors",
+    "BusyCore",
     "core_schedule",
     "gnss_measurements",
     "run_reference",
@@ -253,22 +255,39 @@ def vision_measurement(
     )
 
 
+class BusyCore:
+    """One core that classifies one frame at a time in ``latency_s`` (s), frame by frame: :meth:`start`
+    admits a frame, :meth:`finish` says when its fix reaches the filter. ``policy`` "drop": a frame
+    captured while the core is busy is dropped; "queue": it waits until the core is free (first come,
+    first served); "unlimited": every frame starts at its capture."""
+
+    def __init__(self, latency_s: float, policy: str) -> None:
+        if policy not in ("drop", "queue", "unlimited"):
+            raise ValueError(f"unknown busy-core policy {policy!r}")
+        self.latency_s, self.policy, self.free_s = latency_s, policy, -math.inf
+
+    def start(self, k: int, t_s: float) -> float | None:
+        """When frame ``k``, captured at ``t_s`` (s), starts; None when it is dropped."""
+        if self.policy == "drop" and t_s < self.free_s:
+            return None
+        return max(t_s, self.free_s) if self.policy == "queue" else t_s
+
+    def finish(self, k: int, start_s: float, processor_s: float = 0.0) -> float:
+        """When frame ``k``'s fix, started at ``start_s``, reaches the filter: the classifier's seconds,
+        then ``processor_s`` of the processor's stages (s); the core is busy until then."""
+        self.free_s = start_s + self.latency_s + processor_s
+        return self.free_s
+
+
 def core_schedule(capture_s: np.ndarray, latency_s: float, policy: str) -> np.ndarray:
     """When each frame's fix reaches the filter (s), for frames captured at ``capture_s`` (s,
-    increasing) on one core that takes ``latency_s`` per frame; NaN for a dropped frame.
-
-    ``policy`` "drop": a frame captured while the core is busy is dropped; "queue": it waits until the
-    core is free (first come, first served); "unlimited": every frame at ``capture + latency``."""
-    if policy not in ("drop", "queue", "unlimited"):
-        raise ValueError(f"unknown busy-core policy {policy!r}")
+    increasing) on a :class:`BusyCore` that takes ``latency_s`` per frame; NaN for a dropped frame."""
+    core = BusyCore(latency_s, policy)
     out = np.full(capture_s.shape, np.nan)
-    free = -math.inf  # when the core is free again
     for k, t in enumerate(capture_s):
-        if policy == "drop" and t < free:
-            continue
-        start = max(t, free) if policy == "queue" else t
-        free = start + latency_s
-        out[k] = free
+        start = core.start(k, float(t))
+        if start is not None:
+            out[k] = core.finish(k, start)
     return out
 
 
@@ -285,6 +304,7 @@ def run_vision(
     progress: Callable[[int, int], None] | None = None,
     *,
     dpr: DprCore | None = None,
+    processor: ProcessorModel | None = None,
 ) -> NavRun:
     """INS + GNSS + visual fixes from ``pipeline``, closed loop through the filter's own estimate.
 
@@ -295,7 +315,9 @@ def run_vision(
     The pipeline runs on one core that takes ``latency_s`` per frame (``timing.busy_core``): a frame
     captured while it is busy is dropped ("core busy"), or waits its turn (its fix is that much older
     when it reaches the filter), or, with "unlimited", every frame is processed at once. A DPR core's
-    ``dpr`` schedule gives the arrivals instead (:mod:`harness.hw.dpr`)."""
+    region (:mod:`harness.hw.dpr`) takes its place for ``dpr``. With a ``processor``, each processed
+    frame also takes the processor's seconds for its own work (template pixels, DFT points), and the
+    run's latency is the mean over the processed frames."""
     config = filter_config(scenario)
     gnss = sensors.gnss_measurements()
     registration = registration_sigma_m(scenario.map, pipeline.tile)
@@ -321,10 +343,9 @@ def run_vision(
     exclusion_m = pipeline.config.match.exclusion_px * grid_gsd
     every = scenario.output.rerun_every
     capture_s = np.array([f.t_s for f in frames])
-    schedule = dpr.schedule(capture_s, gnss_s) if dpr is not None else None
-    arrivals = (
-        schedule.arrival_s if schedule is not None else core_schedule(capture_s, latency_s, scenario.timing.busy_core)
-    )
+    region = dpr.region(capture_s, gnss_s) if dpr is not None else None
+    core = region or BusyCore(latency_s, scenario.timing.busy_core)
+    busy_s: list[float] = []  # the processed frames' seconds on the core, capture or start to arrival
     for i, frame in enumerate(frames):
         if frame.t_s > flt.end_s:
             break
@@ -332,11 +353,16 @@ def run_vision(
         estimate = flt.estimate()
         corroborator.observe(frame.t_s, estimate.pose.v_ned_mps[0:2])
         predicted_sigma = _predicted_fix_sigma_m(estimate, registration)
-        age = float(arrivals[i]) - frame.t_s  # capture to the fix reaching the filter, s
-        if math.isnan(age):
-            fix = pipeline.skip(frame, f"core busy (until {float(np.nanmax(arrivals[:i])):.2f} s): frame dropped")
+        start = core.start(i, frame.t_s)
+        if start is None:
+            fix = pipeline.skip(frame, f"core busy (until {core.free_s:.2f} s): frame dropped")
         else:
             fix = pipeline.process(frame, estimate.pose, predicted_sigma, keep_arrays=i % every == 0)
+            work = FrameWork(fix.template_px, fix.dft_points)
+            on_processor = 0.0 if processor is None else processor.frame_seconds(work)
+            arrival = core.finish(i, start, on_processor)
+            busy_s.append(arrival - start)
+            age = arrival - frame.t_s  # capture to the fix reaching the filter, s
         wall += fix.latency_s
         fixes.append(fix)
         if not fix.accepted:
@@ -383,7 +409,9 @@ def run_vision(
             reason = "" if record.reason == "accepted" else f"{what} (NIS {record.nis:.3g})"
             pending[index] = replace(pending[index], stage="filter", used=used, reason=reason)
     decisions = [pending[f.index] for f in fixes]
-    return NavRun(name, solution, fixes, latency_s, timing, wall, decisions, grid_gsd, schedule)
+    schedule = None if region is None else region.schedule()
+    latency = latency_s if processor is None or not busy_s else float(np.mean(busy_s))
+    return NavRun(name, solution, fixes, latency, timing, wall, decisions, grid_gsd, schedule)
 
 
 _FILTER_REASONS = {"estimate separated": "update would leave the vision-free bound"}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -103,6 +104,15 @@ def test_search_window_follows_the_predicted_uncertainty(world) -> None:
     loose = pipeline.process(frame, truth, 40.0, keep_arrays=True)
     assert tight.surface is not None and loose.surface is not None
     assert loose.surface.shape[0] > 3 * tight.surface.shape[0]
+    # the work a processor model charges: the template's pixels, the padded search window's DFT points
+    assert tight.template_edges is not None and tight.template_px == tight.template_edges.size == loose.template_px
+    for fix in (tight, loose):
+        window = (
+            fix.surface.shape[0] + fix.template_edges.shape[0] - 1,
+            fix.surface.shape[1] + fix.template_edges.shape[1] - 1,
+        )
+        assert fix.dft_points == cv2.getOptimalDFTSize(window[0]) * cv2.getOptimalDFTSize(window[1])
+    assert loose.dft_points > 1.5 * tight.dft_points  # the wider search costs more
     # from a prior 30 m off, a tight window cannot reach the true position; a window as wide as the
     # predicted uncertainty says it should be finds it
     far = _pose(enu, SPOTS[1][0] + 30.0, SPOTS[1][1])

@@ -7,6 +7,7 @@ import pytest
 
 from harness.hw.dpr import (
     DprCore,
+    DprRegion,
     dpr_schedule,
     partial_bitstream_bytes,
     select_architecture,
@@ -148,4 +149,19 @@ def test_the_processor_stages_occupy_the_core_and_count_against_the_budget() -> 
     loaded = dpr_schedule(capture, np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1", processor_s=0.3)
     assert loaded.architecture == ["N3", "N3", "N3"] and loaded.reconfigurations == 1
     assert np.allclose(loaded.arrival_s, [0.2 + 0.5 + 0.3, 1.8, 2.8])  # the load, the classifier, the processor
-    assert np.allclose(loaded.busy_s, 0.5) and loaded.processor_s == 0.3  # busy: the classifier's part
+    assert np.allclose(loaded.busy_s, 0.5) and np.allclose(loaded.processor_s, 0.3)  # busy: the classifier's part
+
+
+def test_a_region_frame_by_frame_expects_the_nominal_processor_and_is_busy_for_each_frames_own() -> None:
+    """The policy picks against the expected 0.3 s (N3, as above); frame 0 then takes 0.9 s of the processor
+    (a wide search): the region is busy until 0.2 + 0.5 + 0.9 = 1.6 s, so frame 1 (1.0 s) is dropped."""
+    region = DprRegion(np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1", expected_processor_s=0.3)
+    start = region.start(0, 0.0)
+    assert start == pytest.approx(0.2) and region.architecture[0] == "N3"  # loaded first
+    assert region.finish(0, start, 0.9) == pytest.approx(1.6)
+    assert region.start(1, 1.0) is None  # still busy: dropped
+    again = region.start(2, 2.0)
+    assert again == pytest.approx(2.0) and region.finish(2, again, 0.1) == pytest.approx(2.6)
+    s = region.schedule()
+    assert s.architecture == ["N3", "", "N3"] and s.reconfigurations == 1
+    assert np.allclose(s.processor_s, [0.9, 0.0, 0.1]) and np.isnan(s.arrival_s[1])

@@ -15,7 +15,7 @@ from harness.errors import OutputError, ScenarioError
 from harness.eval.report import navigation_table, run_errors
 from harness.io.run_folder import write_run
 from harness.mission import run_mission, single_threaded_numerics
-from harness.navigation import core_schedule
+from harness.navigation import BusyCore, core_schedule
 from harness.resources import MAPS_DIR
 from harness.scenario import load_scenario
 from harness.vision.svr import DEFAULT_MODEL_PATH, load_model
@@ -368,6 +368,19 @@ def test_one_core_drops_or_queues_the_frames_it_cannot_take() -> None:
     assert np.allclose(core_schedule(t, 0.4, "drop"), t + 0.4)  # a core faster than the camera drops nothing
     with pytest.raises(ValueError, match="unknown busy-core policy"):
         core_schedule(t, 1.2, "juggle")
+
+
+def test_a_frames_own_processor_seconds_keep_the_core_busy() -> None:
+    """A 0.2 s classifier, then each frame's processor seconds: frame 0's 0.6 s (a wide search) keeps the
+    core busy to 0.8 s, so the frame at 0.5 s is dropped; the one at 1.0 s starts at once."""
+    core = BusyCore(0.2, "drop")
+    start = core.start(0, 0.0)
+    assert start == 0.0 and core.finish(0, start, 0.6) == pytest.approx(0.8)
+    assert core.start(1, 0.5) is None and core.free_s == pytest.approx(0.8)
+    assert core.start(2, 1.0) == 1.0 and core.finish(2, 1.0) == pytest.approx(1.2)  # no processor: the classifier
+    queue = BusyCore(0.2, "queue")
+    queue.finish(0, 0.0, 0.6)
+    assert queue.start(1, 0.5) == pytest.approx(0.8)  # waits for the core
 
 
 def test_a_busy_core_drops_frames_in_a_run_and_the_used_fixes_are_as_old_as_the_latency(tmp_path: Path) -> None:

@@ -103,6 +103,7 @@ def test_only_the_rtl_pipelines_carry_the_processor_stages() -> None:
     out = _with_processor(a9, [software, hardware], tile, grid, camera, poses)  # type: ignore[arg-type]
     work = nominal_work((480.0, 360.0), 1.5, 3.0, 5.0)
     assert out[0] == software
-    assert out[1].latency_s == pytest.approx(0.25 + load_processor().frame_seconds(work))
-    assert out[1].timing.startswith("RTL N9 + Cortex-A9")
+    assert out[1].latency_s == 0.25 and out[1].processor == load_processor()  # each frame adds its own
+    assert out[1].timing.startswith("RTL N9 + Cortex-A9") and out[1].timing.endswith("each frame its own work")
+    assert f"{1e3 * load_processor().frame_seconds(work):.1f} ms" in out[1].timing  # the nominal frame's
     assert _with_processor(default, [software, hardware], tile, grid, camera, poses) == [software, hardware]  # type: ignore[arg-type]

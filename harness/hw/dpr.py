@@ -34,6 +34,7 @@ __all__ = [
     "partial_bitstream_bytes",
     "select_architecture",
     "DprSchedule",
+    "DprRegion",
     "dpr_schedule",
     "GNSS_PRESENT_S",
     "DprCore",
@@ -70,19 +71,86 @@ def select_architecture(latency_s: Mapping[str, float], power_w: Mapping[str, fl
 
 @dataclass(frozen=True)
 class DprSchedule:
-    """What one core with a reconfigurable region did with a flight's frames.
-
-    Per frame: ``arrival_s``, when its result leaves the core (NaN: dropped, the core was busy);
-    ``architecture``, what the region held when it was classified ("" when dropped); ``busy_s``,
-    the classifier's seconds on it (0 when dropped). Per flight: the switches and their seconds.
-    """
+    """What the region did over the frames: per frame when its fix reaches the filter (s, NaN when
+    dropped), the architecture that classified it ("" when dropped), its classifier seconds (0 when
+    dropped) and the processor's seconds around it (0 when dropped); the number of reconfigurations
+    and their total seconds."""
 
     arrival_s: np.ndarray
     architecture: list[str]
     busy_s: np.ndarray
     reconfigurations: int
     reconfiguration_s: float
-    processor_s: float = 0.0  # the processor's seconds per processed frame, besides busy_s
+    processor_s: np.ndarray
+
+
+class DprRegion:
+    """The reconfigurable region over a flight, frame by frame: :meth:`start` admits frame k (or drops
+    it while the region is busy, ``policy`` "drop"; "queue": it waits its turn), picks its architecture
+    with :func:`select_architecture` against the frame's budget less ``expected_processor_s`` (the
+    processor's seconds the policy expects, :mod:`harness.hw.processor`), loads it if another is held
+    (``load_s[arch]`` s, during which nothing is classified); :meth:`finish` adds the frame's own processor
+    seconds. The region starts with ``initial`` (default: the first frame's choice, loaded before the
+    flight)."""
+
+    def __init__(
+        self,
+        budget_s: np.ndarray,
+        latency_s: Mapping[str, float],
+        power_w: Mapping[str, float],
+        load_s: Mapping[str, float],
+        *,
+        policy: str = "drop",
+        initial: str | None = None,
+        expected_processor_s: float = 0.0,
+    ) -> None:
+        if policy not in ("drop", "queue"):
+            raise ValueError(f"unknown busy-core policy {policy!r} for a DPR core; use 'drop' or 'queue'")
+        for arch in latency_s:
+            if arch not in ARCHITECTURES or arch not in power_w or arch not in load_s:
+                raise ValueError(f"candidate {arch!r} needs a latency, a power and a load time")
+        n = len(budget_s)
+        self.budget_s, self.latency_s, self.power_w, self.load_s = budget_s, latency_s, power_w, load_s
+        self.policy, self.loaded, self.expected_processor_s = policy, initial, expected_processor_s
+        self.arrival_s, self.busy_s, self.processor_s = np.full(n, np.nan), np.zeros(n), np.zeros(n)
+        self.architecture: list[str] = [""] * n
+        self.free_s, self.reconfigurations, self.reconfiguration_s = -np.inf, 0, 0.0
+
+    def start(self, k: int, t_s: float) -> float | None:
+        """When frame ``k``, captured at ``t_s`` (s), starts on the classifier, its architecture loaded;
+        None when it is dropped."""
+        if self.policy == "drop" and t_s < self.free_s:
+            return None
+        start = max(t_s, self.free_s)
+        choice = select_architecture(self.latency_s, self.power_w, float(self.budget_s[k]) - self.expected_processor_s)
+        if self.loaded is None:
+            self.loaded = choice
+        elif choice != self.loaded:
+            start += self.load_s[choice]
+            self.reconfigurations += 1
+            self.reconfiguration_s += self.load_s[choice]
+            self.loaded = choice
+        self.busy_s[k] = self.latency_s[choice]
+        self.architecture[k] = choice
+        return start
+
+    def finish(self, k: int, start_s: float, processor_s: float = 0.0) -> float:
+        """When frame ``k``'s fix, started at ``start_s``, reaches the filter: its classifier's seconds,
+        then ``processor_s`` of the processor's stages (s); the region is busy until then."""
+        self.processor_s[k] = processor_s
+        self.free_s = self.arrival_s[k] = start_s + self.busy_s[k] + processor_s
+        return self.free_s
+
+    def schedule(self) -> DprSchedule:
+        """What the region did so far."""
+        return DprSchedule(
+            self.arrival_s.copy(),
+            list(self.architecture),
+            self.busy_s.copy(),
+            self.reconfigurations,
+            self.reconfiguration_s,
+            self.processor_s.copy(),
+        )
 
 
 def dpr_schedule(
@@ -96,37 +164,22 @@ def dpr_schedule(
     initial: str | None = None,
     processor_s: float = 0.0,
 ) -> DprSchedule:
-    """Run :func:`select_architecture` over frames captured at ``capture_s`` (s, increasing), frame k
-    with latency budget ``budget_s[k]`` (s), on one core: a frame captured while the core is busy is
-    dropped (``policy`` "drop") or waits its turn ("queue"); a frame that needs another architecture
-    first loads it, ``load_s[arch]`` seconds. The region starts with ``initial`` (default: the first
-    frame's choice, loaded before the flight). Each processed frame also takes ``processor_s`` of the
-    processor's stages around the classifier (:mod:`harness.hw.processor`): the budget is compared with
-    both, ``busy_s`` keeps the classifier's part."""
-    if policy not in ("drop", "queue"):
-        raise ValueError(f"unknown busy-core policy {policy!r} for a DPR core; use 'drop' or 'queue'")
-    for arch in latency_s:
-        if arch not in ARCHITECTURES or arch not in power_w or arch not in load_s:
-            raise ValueError(f"candidate {arch!r} needs a latency, a power and a load time")
-    n = len(capture_s)
-    arrival, busy = np.full(n, np.nan), np.zeros(n)
-    held: list[str] = [""] * n
-    loaded = initial
-    free, switches, switching_s = -np.inf, 0, 0.0
+    """A :class:`DprRegion` over frames captured at ``capture_s`` (s, increasing), frame k with latency
+    budget ``budget_s[k]`` (s), each processed frame taking ``processor_s`` of the processor's stages
+    besides its classifier (the policy expects as much)."""
+    region = DprRegion(
+        budget_s, latency_s, power_w, load_s, policy=policy, initial=initial, expected_processor_s=processor_s
+    )
+    return _every_frame(region, capture_s, processor_s)
+
+
+def _every_frame(region: DprRegion, capture_s: np.ndarray, processor_s: float) -> DprSchedule:
+    """The region's schedule when every processed frame takes ``processor_s`` of the processor."""
     for k, t in enumerate(capture_s):
-        if policy == "drop" and t < free:
-            continue
-        start = max(t, free)
-        choice = select_architecture(latency_s, power_w, float(budget_s[k]) - processor_s)
-        if loaded is None:
-            loaded = choice
-        elif choice != loaded:
-            start += load_s[choice]
-            switches, switching_s, loaded = switches + 1, switching_s + load_s[choice], choice
-        busy[k] = latency_s[choice]
-        free = arrival[k] = start + busy[k] + processor_s
-        held[k] = choice
-    return DprSchedule(arrival, held, busy, switches, switching_s, processor_s)
+        start = region.start(k, float(t))
+        if start is not None:
+            region.finish(k, start, processor_s)
+    return region.schedule()
 
 
 GNSS_PRESENT_S = 1.0  # a DPR core counts GNSS as present while a position arrived within this many seconds
@@ -137,7 +190,8 @@ class DprCore:
     """A reconfigurable core: per candidate architecture its classifier seconds per frame, its power
     (W) and the seconds to load its partial bitstream; the latency budgets with and without GNSS (s);
     what happens to a frame captured while the core is busy ("drop" or "queue"); the processor's
-    seconds per frame around the classifier."""
+    seconds per frame around the classifier that the policy expects (a nominal frame's; in a flight
+    each frame takes its own, :meth:`DprRegion.finish`)."""
 
     latency_s: dict[str, float]
     power_w: dict[str, float]
@@ -147,20 +201,23 @@ class DprCore:
     policy: str = "drop"
     processor_s: float = 0.0
 
-    def schedule(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprSchedule:
-        """:func:`dpr_schedule` over frames captured at ``capture_s`` (s), each with the denied budget
+    def region(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprRegion:
+        """A :class:`DprRegion` over frames captured at ``capture_s`` (s), each with the denied budget
         when no GNSS position was captured in the :data:`GNSS_PRESENT_S` before it (``gnss_s``: the
-        positions' capture times, s, increasing)."""
+        positions' capture times, s, increasing); the policy expects ``processor_s`` per frame."""
         before = np.searchsorted(gnss_s, capture_s, side="right")  # positions captured up to each frame
         last = np.full(capture_s.shape, -np.inf)
         last[before > 0] = gnss_s[before[before > 0] - 1]
         budget = np.where(capture_s - last > GNSS_PRESENT_S, self.budget_denied_s, self.budget_s)
-        return dpr_schedule(
-            capture_s,
+        return DprRegion(
             budget,
             self.latency_s,
             self.power_w,
             self.load_s,
             policy=self.policy,
-            processor_s=self.processor_s,
+            expected_processor_s=self.processor_s,
         )
+
+    def schedule(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprSchedule:
+        """:meth:`region` run over the frames, each taking :attr:`processor_s` of the processor."""
+        return _every_frame(self.region(capture_s, gnss_s), capture_s, self.processor_s)

@@ -41,6 +41,7 @@ import numpy as np
 from harness.errors import HarnessError
 from harness.resources import packaged_dir
 from harness.simd import cpu_model
+from harness.vision.matching import correlation_dft_shape
 
 __all__ = [
     "PROCESSOR_DATA",
@@ -135,8 +136,7 @@ def nominal_work(
     cols = math.ceil(camera_footprint_m[0] / grid_gsd_m)
     rows = math.ceil(camera_footprint_m[1] / grid_gsd_m)
     margin = math.ceil(n_sigma * min_sigma_m / grid_gsd_m)
-    dft = cv2.getOptimalDFTSize(rows + 2 * margin) * cv2.getOptimalDFTSize(cols + 2 * margin)
-    return FrameWork(rows * cols, dft)
+    return FrameWork(rows * cols, math.prod(correlation_dft_shape((rows + 2 * margin, cols + 2 * margin))))
 
 
 def calibration_maps() -> tuple[np.ndarray, np.ndarray]:
@@ -193,19 +193,16 @@ def measure_processor(
         chosen = [f for f in sortie.frames if f.valid and f.image is not None][:frames]
         for k, frame in enumerate(chosen):
             assert frame.image is not None  # chosen for it
-            fix = avl.process(frame, frame.pose, config.min_sigma_m, keep_arrays=True)
+            fix = avl.process(frame, frame.pose, config.min_sigma_m)
             rectified = orthorectify(frame.image, sortie.camera, frame.pose, avl.tile, avl.enu, grid.decimation)
-            if fix.template_edges is None or fix.surface is None or rectified is None:
+            if fix.dft_points == 0 or "correlate" not in fix.stage_s or rectified is None:
                 continue
-            rows, cols = fix.template_edges.shape
-            window = (fix.surface.shape[0] + rows - 1, fix.surface.shape[1] + cols - 1)
-            dft_points = cv2.getOptimalDFTSize(window[0]) * cv2.getOptimalDFTSize(window[1])
             gray, seen = to_gray(rectified[0]), rectified[1]
             otsu_s = _median_s(partial(_binarise, gray, seen), 3)
-            per_unit["orthorectify"].append(fix.stage_s["orthorectify"] / (rows * cols))
-            per_unit["gray"].append(fix.stage_s["gray"] / (rows * cols))
-            per_unit["otsu"].append(otsu_s / (rows * cols))
-            per_unit["correlation"].append(fix.stage_s["correlate"] / dft_points)
+            per_unit["orthorectify"].append(fix.stage_s["orthorectify"] / fix.template_px)
+            per_unit["gray"].append(fix.stage_s["gray"] / fix.template_px)
+            per_unit["otsu"].append(otsu_s / fix.template_px)
+            per_unit["correlation"].append(fix.stage_s["correlate"] / fix.dft_points)
             if progress is not None:
                 progress("frames timed", k + 1, len(chosen))
         if not per_unit["correlation"]:

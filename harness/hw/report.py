@@ -109,7 +109,8 @@ def _architecture_rows(scenario: Scenario, result: MissionResult, suffix: str) -
     # at the paper's period and power with DPR (both given for every DPR candidate)
     energy = [_paper_frame_energy_j(name, dpr_frame[name], True, with_run_time=False) or 0.0 for name in held]
     label = f"DPR literal {' / '.join(candidates)}{suffix}"
-    mean_busy = float(np.mean(schedule.busy_s[schedule.busy_s > 0])) + schedule.processor_s if held else 0.0
+    done = schedule.busy_s > 0  # the frames the region processed
+    mean_busy = float(np.mean(schedule.busy_s[done] + schedule.processor_s[done])) if held else 0.0
     rows.append(
         _row(
             label,

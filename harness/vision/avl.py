@@ -29,7 +29,7 @@ from harness.geo.frames import EnuFrame
 from harness.geo.tile import MapTile
 from harness.sensors.camera import CameraFrame, CameraModel, rotation_body_to_ned
 from harness.vision.edges import EdgeDetector
-from harness.vision.matching import MatchConfig, match, search_window
+from harness.vision.matching import MatchConfig, correlation_dft_shape, match, search_window
 from harness.vision.preprocess import to_gray
 from harness.vision.radiometry import match_histogram
 
@@ -255,6 +255,8 @@ class AvlFix:
     # Unit rays (K, 3), body axes, through the template's edge pixels as the fix's estimated pose saw
     # them: the ground the matcher aligned, for the fix's attitude and height Jacobian (None: no fix).
     edge_rays_body: np.ndarray | None = None
+    template_px: int = 0  # pixels of the orthorectified template (0: the frame was not warped)
+    dft_points: int = 0  # points of each DFT that correlated it with the map (0: no correlation)
 
     def rays_body(self, camera_rays_body: np.ndarray) -> np.ndarray:
         """The unit rays (K, 3), body axes, the fix's position rests on: its edge rays, or
@@ -325,7 +327,9 @@ class AvlPipeline:
         """The outcome of a frame that is not processed at all, for ``reason``."""
         return self._no_fix(frame, reason, time.perf_counter(), {})
 
-    def _no_fix(self, frame: CameraFrame, reason: str, started: float, stage: dict[str, float]) -> AvlFix:
+    def _no_fix(
+        self, frame: CameraFrame, reason: str, started: float, stage: dict[str, float], template_px: int = 0
+    ) -> AvlFix:
         nan = float("nan")
         return AvlFix(
             frame.index,
@@ -342,6 +346,7 @@ class AvlPipeline:
             (nan, nan),
             time.perf_counter() - started,
             stage,
+            template_px=template_px,
         )
 
     def _matched_to_map(self, gray: np.ndarray, mask: np.ndarray, col0: int, row0: int) -> np.ndarray:
@@ -379,12 +384,13 @@ class AvlPipeline:
         if rectified is None:
             return self._no_fix(frame, "view too oblique to orthorectify", started, stage)
         warped, footprint, (col0, row0) = rectified
+        template_px = warped.shape[0] * warped.shape[1]
         mask = frame_validity(
             footprint, frame.mask, self.camera, estimate, self.tile, self.enu, self.map_edges.decimation
         )
         masked = masked_footprint_reason(footprint, mask, self.map_edges.valid, col0, row0)
         if masked is not None:
-            return self._no_fix(frame, masked, started, stage)
+            return self._no_fix(frame, masked, started, stage, template_px)
 
         t = time.perf_counter()
         gray = to_gray(warped)
@@ -403,7 +409,7 @@ class AvlPipeline:
         )
         if window is None:
             stage["correlate"] = time.perf_counter() - t
-            return self._no_fix(frame, "search window outside the map", started, stage)
+            return self._no_fix(frame, "search window outside the map", started, stage, template_px)
         result = match(
             self.map_edges.edges, template, mask, window, col0, row0, self.config.match, map_valid=self.map_edges.valid
         )
@@ -436,6 +442,8 @@ class AvlPipeline:
             result.surface if keep_arrays else None,
             template if keep_arrays else None,
             self._edge_rays_body(template, mask, col0, row0, estimate),
+            template_px,
+            math.prod(correlation_dft_shape((window.height, window.width))),
         )
 
     def _edge_rays_body(

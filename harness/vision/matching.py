@@ -49,6 +49,7 @@ __all__ = [
     "MatchResult",
     "MatchConfig",
     "match",
+    "correlation_dft_shape",
 ]
 
 Matcher = Literal["ccorr", "ncc"]
@@ -349,6 +350,12 @@ def _check_window(window: SearchWindow, template_shape: tuple[int, ...], map_sha
         )
 
 
+def correlation_dft_shape(patch_shape: tuple[int, ...]) -> tuple[int, int]:
+    """The (rows, cols) of the DFTs that correlate a template inside a map patch of ``patch_shape``
+    (rows, cols): OpenCV's optimal sizes at or above the patch's."""
+    return cv2.getOptimalDFTSize(patch_shape[0]), cv2.getOptimalDFTSize(patch_shape[1])
+
+
 def _score_surface(
     patch: np.ndarray,
     template: np.ndarray,
@@ -370,7 +377,7 @@ def _score_surface(
     products and one more transform), "ccorr" is the fraction of the template edges on valid map that
     hit a map edge, and positions where n is below :data:`MIN_VALID_OVERLAP` of the mask score 0.
     """
-    dft_shape = (cv2.getOptimalDFTSize(patch.shape[0]), cv2.getOptimalDFTSize(patch.shape[1]))
+    dft_shape = correlation_dft_shape(patch.shape)
     out_shape = (patch.shape[0] - template.shape[0] + 1, patch.shape[1] - template.shape[1] + 1)
     patch_spectrum = _spectrum(patch, dft_shape)
     template_spectrum = _spectrum(template, dft_shape)
