@@ -224,8 +224,10 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
         "measured on a reference machine with the harness's own code, times a factor calibrated on the one "
         "public software figure for the Z-7020's Cortex-A9 found (Xilinx's PYNQ-Z1 notebook: OpenCV `remap` of "
         "1920 x 1080 gray frames at 1.285 frames/s, HDMI frame reads and writes included, so an upper bound), "
-        "for a nadir frame searched at the prediction's floor (wider windows cost more; the timing-model column "
-        "gives the stages' milliseconds). "
+        "each frame charged for its own work: the pixels of its orthorectified template and the points of the "
+        "DFTs that searched it (a wider search, when the prediction is less certain, keeps the core busy longer); "
+        "their latency is the mean over the frames processed, and the timing-model column gives a nominal "
+        "frame's stages (nadir, searched at the prediction's floor). "
         "Each pipeline has one core "
         f'(`timing.busy_core` = "{policy}"; with "drop" a frame captured while the core is still busy with '
         'the previous one is dropped, with "queue" it waits). Area from `harness synth` (Yosys synth_xilinx, '
@@ -246,8 +248,8 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
         "loadable netlist the pipelines fly, its model load left out (counted apart in `results/hw_area.md`).\n\n"
         "The DPR rows are one reconfigurable region (`rtl-dpr`, `[dpr]` of the scenario, `harness/hw/dpr.py`) "
         "holding one of the paper-literal candidates at a time, chosen per frame like the paper's Sel_NeuronMode: the "
-        "lowest-power candidate (the paper's power with DPR) whose classifier latency (with A9 stages: plus the "
-        "processor's) fits the frame's budget "
+        "lowest-power candidate (the paper's power with DPR) whose classifier latency (with A9 stages: plus a "
+        "nominal frame's processor seconds; each frame then takes its own) fits the frame's budget "
         "(one while GNSS positions arrive, a tighter one when none came in the last second), else the fastest; "
         "at the paper's clock periods with DPR (N1 50 ns, N3 120 ns, N9 100 ns) or ours. A switch first loads "
         "the partial bitstream through the configuration port (the region's share of the XC7Z020 bitstream, or "
