@@ -287,9 +287,11 @@ def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
         re.search(r"\+ Cortex-A9 .*? ([\d.]+) ms \(orthorectify", rows[a9["N9"]][column["timing model"]]).group(1)
     )
     assert stages_ms > 10.0  # the processor stages: tens to hundreds of ms
-    for arch in cores:  # the same stages added to every core's classifier, which then keeps up with fewer frames
+    for arch in cores:  # each frame's stages added to the classifier, which then keeps up with fewer frames
         with_a9 = rows.pop(a9[arch])
-        assert float(with_a9[latency]) == pytest.approx(float(rows[arch][latency]) + stages_ms, abs=0.06)
+        # the mean over the frames processed of their own stages: about the nominal frame's (at the floor)
+        added_ms = float(with_a9[latency]) - float(rows[arch][latency])
+        assert 0.8 * stages_ms < added_ms < 4 * stages_ms
         assert int(with_a9[used].split("/")[0]) <= int(rows[arch][used].split("/")[0])
     assert f"+ Cortex-A9 (ZYNQ-7020 PS, 650 MHz) {stages_ms:.1f} ms" in dpr_a9[column["timing model"]]
     formula = {"N1": 528, "N3": 180, "N9": 64, "ROM": 1, "N1 literal": 531, "N3 literal": 183, "N9 literal": 67}

@@ -8,7 +8,6 @@ import pytest
 from harness.hw.dpr import (
     DprCore,
     DprRegion,
-    dpr_schedule,
     partial_bitstream_bytes,
     select_architecture,
 )
@@ -42,29 +41,29 @@ def test_policy_takes_the_lowest_power_that_fits_else_the_fastest() -> None:
 def test_a_switch_loads_the_bitstream_before_the_frame_is_classified() -> None:
     capture = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 5.0])
     budget = np.array([3.0, 3.0, 0.6, 0.6, 3.0, 3.0])
-    s = dpr_schedule(capture, budget, LATENCY, POWER, LOAD)
+    s = DprRegion(budget, LATENCY, POWER, LOAD).run(capture)
     assert s.architecture == ["N1", "N1", "N3", "N3", "N1", "N1"]  # N1 loaded before the flight
     np.testing.assert_allclose(s.arrival_s, [0.8, 1.8, 2.0 + 0.2 + 0.5, 3.5, 4.0 + 0.1 + 0.8, 5.8])
     np.testing.assert_allclose(s.busy_s, [0.8, 0.8, 0.5, 0.5, 0.8, 0.8])
     assert s.reconfigurations == 2 and s.reconfiguration_s == pytest.approx(0.3)
-    started = dpr_schedule(capture, budget, LATENCY, POWER, LOAD, initial="N3")
+    started = DprRegion(budget, LATENCY, POWER, LOAD, initial="N3").run(capture)
     assert started.reconfigurations == 3 and started.arrival_s[0] == pytest.approx(0.1 + 0.8)
 
 
 def test_a_busy_core_drops_or_queues_frames_and_a_load_keeps_it_busy() -> None:
     capture = np.array([0.0, 0.5, 0.9, 1.0])
     budget = np.array([3.0, 3.0, 0.6, 0.6])
-    dropped = dpr_schedule(capture, budget, LATENCY, POWER, LOAD)
+    dropped = DprRegion(budget, LATENCY, POWER, LOAD).run(capture)
     assert np.isnan(dropped.arrival_s[1]) and dropped.architecture[1] == "" and dropped.busy_s[1] == 0.0
     # frame 2 (0.9 s) arrives after N1 is free (0.8 s): it switches to N3, busy until 0.9 + 0.2 + 0.5 = 1.6 s
     assert dropped.arrival_s[2] == pytest.approx(1.6) and np.isnan(dropped.arrival_s[3])
-    queued = dpr_schedule(capture, budget, LATENCY, POWER, LOAD, policy="queue")
+    queued = DprRegion(budget, LATENCY, POWER, LOAD, policy="queue").run(capture)
     np.testing.assert_allclose(queued.arrival_s, [0.8, 1.6, 1.6 + 0.2 + 0.5, 2.3 + 0.5])
     assert queued.architecture == ["N1", "N1", "N3", "N3"]
     with pytest.raises(ValueError, match="busy-core policy"):
-        dpr_schedule(capture, budget, LATENCY, POWER, LOAD, policy="unlimited")
+        DprRegion(budget, LATENCY, POWER, LOAD, policy="unlimited").run(capture)
     with pytest.raises(ValueError, match="needs a latency, a power and a load time"):
-        dpr_schedule(capture, budget, {**LATENCY, "N9": 0.1}, POWER, LOAD)
+        DprRegion(budget, {**LATENCY, "N9": 0.1}, POWER, LOAD).run(capture)
 
 
 def test_the_core_switches_to_the_denied_budget_when_gnss_positions_stop() -> None:
@@ -143,10 +142,10 @@ def test_the_timing_model_takes_the_cycles_the_simulations_measured(monkeypatch:
 
 def test_the_processor_stages_occupy_the_core_and_count_against_the_budget() -> None:
     capture = np.array([0.0, 1.0, 2.0])
-    alone = dpr_schedule(capture, np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1")
+    alone = DprRegion(np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1").run(capture)
     assert alone.architecture == ["N1", "N1", "N1"] and np.allclose(alone.arrival_s, capture + 0.8)
     # 0.3 s of the processor: N1's 0.8 s no longer fits the 0.9 s budget, N3's 0.5 s does
-    loaded = dpr_schedule(capture, np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1", processor_s=0.3)
+    loaded = DprRegion(np.full(3, 0.9), LATENCY, POWER, LOAD, initial="N1", expected_processor_s=0.3).run(capture)
     assert loaded.architecture == ["N3", "N3", "N3"] and loaded.reconfigurations == 1
     assert np.allclose(loaded.arrival_s, [0.2 + 0.5 + 0.3, 1.8, 2.8])  # the load, the classifier, the processor
     assert np.allclose(loaded.busy_s, 0.5) and np.allclose(loaded.processor_s, 0.3)  # busy: the classifier's part

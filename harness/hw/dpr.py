@@ -3,7 +3,7 @@
 The paper switches architectures with a signal ``Sel_NeuronMode`` (its Option A: N#1 for low power or
 N#3 for a short response; Option B: N#1 for the smallest area or N#9 for the lowest power and
 latency). :func:`select_architecture` is such a policy: the lowest-power candidate whose classifier
-latency fits the frame's latency budget, else the fastest. :func:`dpr_schedule` runs it over a
+latency fits the frame's latency budget, else the fastest. :class:`DprRegion` runs it over a
 flight's frames on one core: a switch first loads the new partial bitstream through the
 configuration port (ICAPE2: 32 bit at 100 MHz, 400 MB/s), during which the core classifies nothing.
 
@@ -35,7 +35,6 @@ __all__ = [
     "select_architecture",
     "DprSchedule",
     "DprRegion",
-    "dpr_schedule",
     "GNSS_PRESENT_S",
     "DprCore",
 ]
@@ -141,6 +140,16 @@ class DprRegion:
         self.free_s = self.arrival_s[k] = start_s + self.busy_s[k] + processor_s
         return self.free_s
 
+    def run(self, capture_s: np.ndarray, processor_s: float | None = None) -> DprSchedule:
+        """:meth:`start` and :meth:`finish` over frames captured at ``capture_s`` (s, increasing), each
+        processed frame taking ``processor_s`` of the processor (default: the expected seconds)."""
+        seconds = self.expected_processor_s if processor_s is None else processor_s
+        for k, t in enumerate(capture_s):
+            start = self.start(k, float(t))
+            if start is not None:
+                self.finish(k, start, seconds)
+        return self.schedule()
+
     def schedule(self) -> DprSchedule:
         """What the region did so far."""
         return DprSchedule(
@@ -151,35 +160,6 @@ class DprRegion:
             self.reconfiguration_s,
             self.processor_s.copy(),
         )
-
-
-def dpr_schedule(
-    capture_s: np.ndarray,
-    budget_s: np.ndarray,
-    latency_s: Mapping[str, float],
-    power_w: Mapping[str, float],
-    load_s: Mapping[str, float],
-    *,
-    policy: str = "drop",
-    initial: str | None = None,
-    processor_s: float = 0.0,
-) -> DprSchedule:
-    """A :class:`DprRegion` over frames captured at ``capture_s`` (s, increasing), frame k with latency
-    budget ``budget_s[k]`` (s), each processed frame taking ``processor_s`` of the processor's stages
-    besides its classifier (the policy expects as much)."""
-    region = DprRegion(
-        budget_s, latency_s, power_w, load_s, policy=policy, initial=initial, expected_processor_s=processor_s
-    )
-    return _every_frame(region, capture_s, processor_s)
-
-
-def _every_frame(region: DprRegion, capture_s: np.ndarray, processor_s: float) -> DprSchedule:
-    """The region's schedule when every processed frame takes ``processor_s`` of the processor."""
-    for k, t in enumerate(capture_s):
-        start = region.start(k, float(t))
-        if start is not None:
-            region.finish(k, start, processor_s)
-    return region.schedule()
 
 
 GNSS_PRESENT_S = 1.0  # a DPR core counts GNSS as present while a position arrived within this many seconds
@@ -220,4 +200,4 @@ class DprCore:
 
     def schedule(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprSchedule:
         """:meth:`region` run over the frames, each taking :attr:`processor_s` of the processor."""
-        return _every_frame(self.region(capture_s, gnss_s), capture_s, self.processor_s)
+        return self.region(capture_s, gnss_s).run(capture_s)
