@@ -7,9 +7,10 @@ included, the clock excluded), counted by Verilator's toggle coverage (``--cover
 netlist testbench of :mod:`harness.hw.synth`, offered the windows of a real camera frame in the order
 a camera streams them (:func:`frame_stimulus`: :data:`STIMULUS_ROWS` whole rows of windows spread over
 the default scenario's middle frame, Otsu-binarised as the rtl-* pipelines do; a whole frame would take
-Verilator 15 min on N#1's netlist alone). A loadable paper-literal core's count leaves out its model
-load: the same build runs a second time stopping once the model is written, and that run's toggles,
-the load's own (:attr:`ToggleActivity.load_toggles`), are subtracted net by net.
+Verilator about 14 min on N#1's netlist alone). A loadable paper-literal core's count leaves out its model
+load: the same build also runs once stopping after reset and the model's writes (the full run's exact
+beginning), and that run's toggles, the load's own (:attr:`ToggleActivity.load_toggles`), are
+subtracted net by net.
 
 Energy per toggle: the paper's power for each architecture without DPR (N1 5 mW at 100 ns, N3 19 mW
 and N9 7 mW at 50 ns) divided by its clock rate, its nets (LUTs + FFs, one output net each) and
@@ -343,7 +344,7 @@ def energy_section(checks: Sequence[NetlistCheck], activities: Sequence[ToggleAc
         "**A first-order estimate, not a measurement.** Each netlist's net toggles (every bit of every net "
         "between its cells, the clock excluded: Verilator's toggle coverage of the netlist testbench above) "
         f"while it classifies the windows of a real camera frame, {'; '.join(stimuli)}, in raster order as a "
-        "camera streams them (the whole frame would take Verilator 15 min on N1's netlist alone), x an energy "
+        "camera streams them (the whole frame would take Verilator about 14 min on N1's netlist alone), x an energy "
         "per net toggle calibrated on the paper's own figures: its power at its clock over its LUTs + FFs at "
         "Vivado's default vectorless toggle rate, 12.5 % per net per cycle (AMD UG904, Power Constraints "
         "Definition; the paper does not say how its power was obtained). Its three architectures give "
@@ -351,7 +352,7 @@ def energy_section(checks: Sequence[NetlistCheck], activities: Sequence[ToggleAc
         "cells), so each figure below is that range. Left out: static power, the clock tree, I/O, the inside "
         "of DSP48 and block-RAM cells (their output nets only), and each net's routed capacitance. The "
         "paper-literal rows are the loadable cores the rtl-* pipelines fly; their count leaves out the model "
-        "load: the same build is run a second time, stopping after reset and the model's writes, and those "
+        "load: the same build also runs once stopping after reset and the model's writes, and those "
         "toggles, column 8, are subtracted net by net. The last column is the paper's energy per cycle "
         "applied to our cycles, as `results/hardware.md` uses it.\n\n" + energy_table(activities, cycles).to_markdown()
     )
