@@ -526,12 +526,15 @@ def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
         power[name] = float(arch.paper_power_dpr_mw or 0.0) * 1e-3
         load[name] = partial_bitstream_bytes(name, cfg.bitstream) / cfg.configuration_bytes_per_s
         words.append(f"{name} {cycles_how} x {clock:g} ns{source}")
-    how = (
-        f"DPR literal {' / '.join(cfg.candidates)} ({', '.join(words)}): budget "
-        f"{cfg.latency_budget_s:g} s, {cfg.latency_budget_denied_s:g} s without GNSS"
-    )
+    if cfg.budget == "energy":
+        budgets = (cfg.energy_budget_mj * 1e-3, cfg.energy_budget_denied_mj * 1e-3)
+        limit = f"energy budget {cfg.energy_budget_mj:g} mJ, {cfg.energy_budget_denied_mj:g} mJ without GNSS"
+    else:
+        budgets = (cfg.latency_budget_s, cfg.latency_budget_denied_s)
+        limit = f"budget {cfg.latency_budget_s:g} s, {cfg.latency_budget_denied_s:g} s without GNSS"
+    how = f"DPR literal {' / '.join(cfg.candidates)} ({', '.join(words)}): {limit}"
     policy = "queue" if scenario.timing.busy_core == "queue" else "drop"
-    return DprCore(latency, power, load, cfg.latency_budget_s, cfg.latency_budget_denied_s, policy), how
+    return DprCore(latency, power, load, *budgets, policy, criterion=cfg.budget), how
 
 
 def processor_model(scenario: Scenario) -> ProcessorModel | None:

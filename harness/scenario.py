@@ -511,18 +511,32 @@ class TimingConfig(_Strict):
 class DprConfig(_Strict):
     """The ``rtl-dpr`` pipeline: one reconfigurable region holding the paper-literal N1, N3 or N9
     (``svm_literal``), chosen per frame (the paper's Sel_NeuronMode): the lowest-power candidate whose
-    latency fits the frame's budget, else the fastest. Candidates fly at the paper's clock periods with
-    DPR (or ``timing.clock_ns`` / ``clock``), with its power figures with DPR. The region is one core:
-    a frame captured while it is busy is dropped, or waits with ``timing.busy_core = "queue"``."""
+    latency fits the frame's budget, else the fastest; or, ``budget = "energy"``, the fastest whose
+    classifier energy per frame fits the frame's energy budget, else the least energy. Candidates fly
+    at the paper's clock periods with DPR (or ``timing.clock_ns`` / ``clock``), with its power figures
+    with DPR. The region is one core: a frame captured while it is busy is dropped, or waits with
+    ``timing.busy_core = "queue"``."""
 
     candidates: list[Literal["N1", "N3", "N9"]] = Field(
         ["N1", "N3"], min_length=1, description="architectures the region may hold (default: the paper's Option A)"
+    )
+    budget: Literal["latency", "energy"] = Field(
+        "latency",
+        description="what a frame's budget limits: 'latency', the lowest-power candidate whose classifier seconds "
+        "fit it (else the fastest); 'energy', the fastest whose classifier energy per frame fits it (else the "
+        "least energy)",
     )
     latency_budget_s: float = Field(
         2.5, gt=0.0, le=3600.0, description="classifier seconds a frame may take while GNSS positions arrive"
     )
     latency_budget_denied_s: float = Field(
         1.8, gt=0.0, le=3600.0, description="... while none arrived in the last second (outage, jamming), s"
+    )
+    energy_budget_mj: float = Field(
+        15.0, gt=0.0, le=1e6, description="budget = 'energy': classifier mJ a frame may take while GNSS arrives"
+    )
+    energy_budget_denied_mj: float = Field(
+        20.0, gt=0.0, le=1e6, description="... while none arrived in the last second (outage, jamming), mJ"
     )
     bitstream: Literal["region-share", "paper"] = Field(
         "region-share",

@@ -10,6 +10,7 @@ from harness.hw.dpr import (
     DprRegion,
     partial_bitstream_bytes,
     select_architecture,
+    select_by_energy,
 )
 
 LATENCY = {"N1": 0.8, "N3": 0.5}  # classifier seconds per frame
@@ -66,8 +67,24 @@ def test_a_busy_core_drops_or_queues_frames_and_a_load_keeps_it_busy() -> None:
         DprRegion(budget, {**LATENCY, "N9": 0.1}, POWER, LOAD).run(capture)
 
 
+def test_an_energy_budget_takes_the_fastest_candidate_that_fits_it() -> None:
+    """N1 0.8 s x 7 mW = 5.6 mJ, N3 0.5 s x 9 mW = 4.5 mJ, N9 0.1 s x 40 mW = 4 mJ (made up to differ)."""
+    latency, power = {**LATENCY, "N9": 0.1}, {**POWER, "N9": 0.040}
+    assert select_by_energy(latency, power, 6e-3) == "N9"  # all fit: the fastest
+    assert select_by_energy(LATENCY, POWER, 6e-3) == "N3"  # N3 is faster than N1 and fits
+    assert select_by_energy(LATENCY, POWER, 5e-3) == "N3"
+    assert select_by_energy(latency, {**power, "N9": 0.050}, 4.6e-3) == "N3"  # N9's 5 mJ does not fit
+    assert select_by_energy({"N1": 0.8, "N3": 0.5}, {"N1": 0.005, "N3": 0.009}, 4.2e-3) == "N1"  # only N1's 4 mJ
+    assert select_by_energy(LATENCY, POWER, 1e-3) == "N3"  # none fits: the least energy
+    region = DprRegion(np.array([5e-3, 4e-3]), LATENCY, {"N1": 0.005, "N3": 0.009}, LOAD, criterion="energy")
+    s = region.run(np.array([0.0, 2.0]))  # N1 4 mJ, N3 4.5 mJ: both fit 5 mJ (the faster N3), only N1 fits 4 mJ
+    assert s.architecture == ["N3", "N1"] and s.reconfigurations == 1
+    with pytest.raises(ValueError, match="unknown DPR budget"):
+        DprRegion(np.zeros(1), LATENCY, POWER, LOAD, criterion="area")
+
+
 def test_the_core_switches_to_the_denied_budget_when_gnss_positions_stop() -> None:
-    core = DprCore(LATENCY, POWER, LOAD, budget_s=3.0, budget_denied_s=0.6)
+    core = DprCore(LATENCY, POWER, LOAD, budget=3.0, budget_denied=0.6)
     gnss = np.arange(0.0, 10.0, 0.2)  # 5 Hz positions until 9.8 s, then an outage
     capture = np.array([5.0, 9.0, 10.7, 12.0, 14.0])  # 10.7 s: 0.9 s since the last position
     s = core.schedule(capture, gnss)
@@ -138,6 +155,13 @@ def test_the_timing_model_takes_the_cycles_the_simulations_measured(monkeypatch:
     core, words = _dpr_core(scenario, camera)  # the region holds the paper-literal datapaths
     assert core.latency_s == pytest.approx({"N1": (1007 * tokens + 99) * 50e-9, "N3": (407 * tokens + 99) * 120e-9})
     assert "N1 76800 tokens (320 x 240) x 1007 + 99 cycles x 50 ns" in words and "N3 76800 tokens" in words
+    assert core.criterion == "latency" and (core.budget, core.budget_denied) == (2.5, 1.8)
+    energy = scenario.with_overrides({"dpr": {"budget": "energy", "energy_budget_mj": 12.0}})
+    core, words = _dpr_core(energy, camera)
+    assert (
+        core.criterion == "energy" and core.budget == pytest.approx(0.012) and core.budget_denied == pytest.approx(0.02)
+    )
+    assert words.endswith("energy budget 12 mJ, 20 mJ without GNSS")
 
 
 def test_the_processor_stages_occupy_the_core_and_count_against_the_budget() -> None:

@@ -33,6 +33,8 @@ __all__ = [
     "PAPER_PARTIAL_BITSTREAM_BYTES",
     "partial_bitstream_bytes",
     "select_architecture",
+    "select_by_energy",
+    "CRITERIA",
     "DprSchedule",
     "DprRegion",
     "GNSS_PRESENT_S",
@@ -68,6 +70,20 @@ def select_architecture(latency_s: Mapping[str, float], power_w: Mapping[str, fl
     return min(latency_s, key=lambda a: latency_s[a])
 
 
+def select_by_energy(latency_s: Mapping[str, float], power_w: Mapping[str, float], budget_j: float) -> str:
+    """``Sel_NeuronMode`` on an energy budget: of the candidates, the fastest whose classifier energy per
+    frame (``power_w`` x ``latency_s``, J) fits ``budget_j``; when none fits, the one of least energy.
+    Ties go to the candidate named first."""
+    energy = {a: power_w[a] * latency_s[a] for a in latency_s}
+    fitting = [a for a in latency_s if energy[a] <= budget_j]
+    if fitting:
+        return min(fitting, key=lambda a: latency_s[a])
+    return min(energy, key=lambda a: energy[a])
+
+
+CRITERIA = ("latency", "energy")  # what a DPR budget limits: the classifier's seconds or its joules per frame
+
+
 @dataclass(frozen=True)
 class DprSchedule:
     """What the region did over the frames: per frame when its fix reaches the filter (s, NaN when
@@ -86,15 +102,16 @@ class DprSchedule:
 class DprRegion:
     """The reconfigurable region over a flight, frame by frame: :meth:`start` admits frame k (or drops
     it while the region is busy, ``policy`` "drop"; "queue": it waits its turn), picks its architecture
-    with :func:`select_architecture` against the frame's budget less ``expected_processor_s`` (the
-    processor's seconds the policy expects, :mod:`harness.hw.processor`), loads it if another is held
+    against the frame's ``budget[k]``: ``criterion`` "latency" (s), :func:`select_architecture` against
+    the budget less ``expected_processor_s`` (the processor's seconds the policy expects,
+    :mod:`harness.hw.processor`); "energy" (J), :func:`select_by_energy`; loads it if another is held
     (``load_s[arch]`` s, during which nothing is classified); :meth:`finish` adds the frame's own processor
     seconds. The region starts with ``initial`` (default: the first frame's choice, loaded before the
     flight)."""
 
     def __init__(
         self,
-        budget_s: np.ndarray,
+        budget: np.ndarray,
         latency_s: Mapping[str, float],
         power_w: Mapping[str, float],
         load_s: Mapping[str, float],
@@ -102,14 +119,18 @@ class DprRegion:
         policy: str = "drop",
         initial: str | None = None,
         expected_processor_s: float = 0.0,
+        criterion: str = "latency",
     ) -> None:
         if policy not in ("drop", "queue"):
             raise ValueError(f"unknown busy-core policy {policy!r} for a DPR core; use 'drop' or 'queue'")
+        if criterion not in CRITERIA:
+            raise ValueError(f"unknown DPR budget {criterion!r}; use 'latency' or 'energy'")
         for arch in latency_s:
             if arch not in ARCHITECTURES or arch not in power_w or arch not in load_s:
                 raise ValueError(f"candidate {arch!r} needs a latency, a power and a load time")
-        n = len(budget_s)
-        self.budget_s, self.latency_s, self.power_w, self.load_s = budget_s, latency_s, power_w, load_s
+        n = len(budget)
+        self.budget, self.latency_s, self.power_w, self.load_s = budget, latency_s, power_w, load_s
+        self.criterion = criterion
         self.policy, self.loaded, self.expected_processor_s = policy, initial, expected_processor_s
         self.arrival_s, self.busy_s, self.processor_s = np.full(n, np.nan), np.zeros(n), np.zeros(n)
         self.architecture: list[str] = [""] * n
@@ -121,7 +142,12 @@ class DprRegion:
         if self.policy == "drop" and t_s < self.free_s:
             return None
         start = max(t_s, self.free_s)
-        choice = select_architecture(self.latency_s, self.power_w, float(self.budget_s[k]) - self.expected_processor_s)
+        if self.criterion == "energy":
+            choice = select_by_energy(self.latency_s, self.power_w, float(self.budget[k]))
+        else:
+            choice = select_architecture(
+                self.latency_s, self.power_w, float(self.budget[k]) - self.expected_processor_s
+            )
         if self.loaded is None:
             self.loaded = choice
         elif choice != self.loaded:
@@ -168,7 +194,8 @@ GNSS_PRESENT_S = 1.0  # a DPR core counts GNSS as present while a position arriv
 @dataclass(frozen=True)
 class DprCore:
     """A reconfigurable core: per candidate architecture its classifier seconds per frame, its power
-    (W) and the seconds to load its partial bitstream; the latency budgets with and without GNSS (s);
+    (W) and the seconds to load its partial bitstream; the budgets with and without GNSS, of the
+    classifier's seconds (``criterion`` "latency", s) or of its energy per frame ("energy", J);
     what happens to a frame captured while the core is busy ("drop" or "queue"); the processor's
     seconds per frame around the classifier that the policy expects (a nominal frame's; in a flight
     each frame takes its own, :meth:`DprRegion.finish`)."""
@@ -176,10 +203,11 @@ class DprCore:
     latency_s: dict[str, float]
     power_w: dict[str, float]
     load_s: dict[str, float]
-    budget_s: float
-    budget_denied_s: float
+    budget: float
+    budget_denied: float
     policy: str = "drop"
     processor_s: float = 0.0
+    criterion: str = "latency"
 
     def region(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprRegion:
         """A :class:`DprRegion` over frames captured at ``capture_s`` (s), each with the denied budget
@@ -188,7 +216,7 @@ class DprCore:
         before = np.searchsorted(gnss_s, capture_s, side="right")  # positions captured up to each frame
         last = np.full(capture_s.shape, -np.inf)
         last[before > 0] = gnss_s[before[before > 0] - 1]
-        budget = np.where(capture_s - last > GNSS_PRESENT_S, self.budget_denied_s, self.budget_s)
+        budget = np.where(capture_s - last > GNSS_PRESENT_S, self.budget_denied, self.budget)
         return DprRegion(
             budget,
             self.latency_s,
@@ -196,6 +224,7 @@ class DprCore:
             self.load_s,
             policy=self.policy,
             expected_processor_s=self.processor_s,
+            criterion=self.criterion,
         )
 
     def schedule(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprSchedule:
