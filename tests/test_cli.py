@@ -277,7 +277,9 @@ def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
     cores = ("N1", "N3", "N9", "ROM", "N1 literal", "N3 literal", "N9 literal")
     ours = {arch: f"{arch}, our clock" for arch in (*cores, "DPR literal N1 / N3")}
     a9 = {arch: f"{arch}, with A9 stages" for arch in ours}
-    assert set(rows) == {*ours, *ours.values(), *a9.values()}
+    on_energy = [f"DPR literal N1 / N3 (energy budget){s}" for s in ("", ", our clock", ", with A9 stages")]
+    assert set(rows) == {*ours, *ours.values(), *a9.values(), *on_energy}
+    on_energy_rows = [rows.pop(label) for label in on_energy]
     dpr = rows.pop("DPR literal N1 / N3"), rows.pop("DPR literal N1 / N3, our clock")
     dpr_a9 = rows.pop(a9["DPR literal N1 / N3"])
     header = next(line for line in page.splitlines() if line.startswith("| architecture"))
@@ -326,6 +328,13 @@ def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
     assert int(dpr[0][column["frames processed / dropped"]].split("/")[0]) < int(
         dpr[1][column["frames processed / dropped"]].split("/")[0]
     )  # at our clock the core keeps up with more frames
+    for row in on_energy_rows:
+        assert "energy budget 15 mJ, 20 mJ without GNSS" in row[column["timing model"]]
+    # at our clock N3 is both the faster and the lower-energy candidate (0.9 mJ against N1's 2 mJ a frame): the
+    # energy budget holds it throughout, the latency budget N1 (it fits, and draws less power)
+    assert on_energy_rows[1][column["reconfigurations"]] == "0"
+    assert float(on_energy_rows[1][column[energy]]) == pytest.approx(per_frame[1], rel=0.01)
+    assert float(dpr[1][column[energy]]) == pytest.approx(per_frame[0], rel=0.01)
     assert f"`{scenario}`" in page and "Made with Python" in page
 
 

@@ -60,9 +60,10 @@ _CORES = [
 
 
 def hardware_table(scenario_path: str | Path, progress: Progress | None = None) -> tuple[Table, str]:
-    """Fly the scenario with every rtl-* pipeline (binary and paper-literal) and the DPR core: the classifier
-    alone at the paper's clocks and at our estimated ones (``timing.clock``), then at the paper's clocks
-    with the processor stages (``timing.processor``); return the table and the scenario's description."""
+    """Fly the scenario with every rtl-* pipeline (binary and paper-literal) and the DPR core (on the latency
+    budgets, then again on the energy budgets): the classifier alone at the paper's clocks and at our
+    estimated ones (``timing.clock``), then at the paper's clocks with the processor stages
+    (``timing.processor``); return the table and the scenario's description."""
     base = load_scenario(scenario_path)
     names = [*(detector_name(arch, literal) for arch, literal in _CORES), DPR_DETECTOR]
     rows = []
@@ -70,6 +71,10 @@ def hardware_table(scenario_path: str | Path, progress: Progress | None = None) 
         timing = {"clock": clock, "processor": processor}
         scenario = base.with_overrides({"pipelines": {"compare": names}, "timing": timing})
         rows += _architecture_rows(scenario, run_mission(scenario, progress), suffix)
+        # the DPR core again, its policy on the scenario's energy budgets instead
+        energy = scenario.with_overrides({"pipelines": {"compare": [DPR_DETECTOR]}, "dpr": {"budget": "energy"}})
+        run = {e.run.name.split("/")[0]: e for e in run_errors(run_mission(energy, progress))}[DPR_DETECTOR]
+        rows.append(_dpr_row(energy, run, f" (energy budget){suffix}"))
     return Table.build(_COLUMNS, rows), f"`{scenario_path}` (hash {base.content_hash()}, seed {base.seed})"
 
 
@@ -97,7 +102,15 @@ def _architecture_rows(scenario: Scenario, result: MissionResult, suffix: str) -
         label = f"{arch.id}{' literal' if literal else ''}{suffix}"
         area = [_area(arch.id, literal)]
         rows.append(_row(label, str(cycles), e, e.run.latency_s, "-", energy, area, held, tokens, literal))
-    e = by_name[DPR_DETECTOR]
+    rows.append(_dpr_row(scenario, by_name[DPR_DETECTOR], suffix))
+    return rows
+
+
+def _dpr_row(scenario: Scenario, e: RunErrors, suffix: str) -> tuple[str, ...]:
+    """The row of the DPR core's run ``e`` in a mission of ``scenario``."""
+    camera = CameraModel.from_config(scenario.camera)
+    tokens = camera.width_px * camera.height_px
+    model = scenario_model(scenario)
     schedule = e.run.dpr
     assert schedule is not None  # the rtl-dpr run keeps its core's schedule
     held = [a for a in schedule.architecture if a]
@@ -111,21 +124,18 @@ def _architecture_rows(scenario: Scenario, result: MissionResult, suffix: str) -
     label = f"DPR literal {' / '.join(candidates)}{suffix}"
     done = schedule.busy_s > 0  # the frames the region processed
     mean_busy = float(np.mean(schedule.busy_s[done] + schedule.processor_s[done])) if held else 0.0
-    rows.append(
-        _row(
-            label,
-            " / ".join(str(dpr_cycles[a]) for a in candidates),
-            e,
-            mean_busy,
-            str(schedule.reconfigurations),
-            energy,
-            [_area(a, literal=True) for a in candidates],
-            held,
-            tokens,
-            literal=True,
-        )
+    return _row(
+        label,
+        " / ".join(str(dpr_cycles[a]) for a in candidates),
+        e,
+        mean_busy,
+        str(schedule.reconfigurations),
+        energy,
+        [_area(a, literal=True) for a in candidates],
+        held,
+        tokens,
+        literal=True,
     )
-    return rows
 
 
 def _estimated_frame_energy(held: Sequence[str], tokens: int, literal: bool) -> str:
@@ -202,7 +212,8 @@ def _row(
 def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tuple[Table, str]:
     """Fly ``scenario_ref`` with every rtl-* pipeline; the table and the page ``results/hardware.md``."""
     table, where = hardware_table(scenario_ref, progress)
-    policy = load_scenario(scenario_ref).timing.busy_core
+    scenario = load_scenario(scenario_ref)
+    policy, dpr = scenario.timing.busy_core, scenario.dpr
     page = (
         f"# Hardware architectures in the navigation loop\n\nScenario {where}. Regenerate with "
         f"`harness hardware {scenario_ref}`. Two datapath families: the binary cores (rows N1, N3, N9: "
@@ -255,7 +266,11 @@ def hardware_markdown(scenario_ref: str, progress: Progress | None = None) -> tu
         "the partial bitstream through the configuration port (the region's share of the XC7Z020 bitstream, or "
         "the paper's sizes; 400 MB/s), during which the core classifies nothing. Latency = the mean over the "
         "frames processed; area = the largest candidate's; energy = each frame's architecture's power with "
-        "DPR x its period with DPR x its cycles. `results/paper_hardware_arithmetic.md` says why the paper's "
+        'DPR x its period with DPR x its cycles. The rows "(energy budget)" fly the same region with '
+        '`dpr.budget = "energy"`: per frame the fastest candidate whose classifier energy (its power with DPR x '
+        f"its classifier seconds) fits the frame's energy budget ({dpr.energy_budget_mj:g} mJ while GNSS positions "
+        f"arrive, {dpr.energy_budget_denied_mj:g} mJ without), else the one of least energy; the processor's "
+        "energy is not modelled. `results/paper_hardware_arithmetic.md` says why the paper's "
         "own DPR figures cannot be used as they stand.\n\n"
         f"{versions_note()}\n\n{table.to_markdown()}"
     )
