@@ -517,6 +517,7 @@ def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
     latency: dict[str, float] = {}
     power: dict[str, float] = {}
     load: dict[str, float] = {}
+    energy: dict[str, float] = {}
     words = []
     for name in cfg.candidates:
         arch = ARCHITECTURES[name]
@@ -524,6 +525,8 @@ def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
         cycles, cycles_how = measured_frame_cycles(name, model, camera, literal=True)
         latency[name] = arch.frame_latency_s(cycles, clock_ns=clock)
         power[name] = float(arch.paper_power_dpr_mw or 0.0) * 1e-3
+        # the paper's energy per cycle with DPR (its power x its period), whatever clock the core flies at
+        energy[name] = power[name] * arch.frame_latency_s(cycles, clock_ns=arch.clock_ns(dpr=True))
         load[name] = partial_bitstream_bytes(name, cfg.bitstream) / cfg.configuration_bytes_per_s
         words.append(f"{name} {cycles_how} x {clock:g} ns{source}")
     if cfg.budget == "energy":
@@ -534,7 +537,7 @@ def _dpr_core(scenario: Scenario, camera: CameraModel) -> tuple[DprCore, str]:
         limit = f"budget {cfg.latency_budget_s:g} s, {cfg.latency_budget_denied_s:g} s without GNSS"
     how = f"DPR literal {' / '.join(cfg.candidates)} ({', '.join(words)}): {limit}"
     policy = "queue" if scenario.timing.busy_core == "queue" else "drop"
-    return DprCore(latency, power, load, *budgets, policy, criterion=cfg.budget), how
+    return DprCore(latency, power, load, *budgets, policy, criterion=cfg.budget, energy_j=energy), how
 
 
 def processor_model(scenario: Scenario) -> ProcessorModel | None:

@@ -330,11 +330,12 @@ def test_hardware_writes_the_architecture_table(tmp_path: Path) -> None:
     )  # at our clock the core keeps up with more frames
     for row in on_energy_rows:
         assert "energy budget 15 mJ, 20 mJ without GNSS" in row[column["timing model"]]
-    # at our clock N3 is both the faster and the lower-energy candidate (0.9 mJ against N1's 2 mJ a frame): the
-    # energy budget holds it throughout, the latency budget N1 (it fits, and draws less power)
-    assert on_energy_rows[1][column["reconfigurations"]] == "0"
-    assert float(on_energy_rows[1][column[energy]]) == pytest.approx(per_frame[1], rel=0.01)
-    assert float(dpr[1][column[energy]]) == pytest.approx(per_frame[0], rel=0.01)
+    # energy per frame in the paper's energy per cycle, the same at any clock (N1 14.3 mJ, N3 15.2): N1 with GNSS
+    # (only it fits 15 mJ), N3 in the outage (both fit 20 mJ: the faster), at the paper's clock as the latency
+    # budget does; at ours the latency budget holds N1 (it fits both), the energy budget still moves
+    assert on_energy_rows[0][column["reconfigurations"]] == dpr[0][column["reconfigurations"]] == "1"
+    assert on_energy_rows[1][column["reconfigurations"]] == "1" and dpr[1][column["reconfigurations"]] == "0"
+    assert per_frame[0] < 15.0 < per_frame[1] < 20.0
     assert f"`{scenario}`" in page and "Made with Python" in page
 
 

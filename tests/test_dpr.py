@@ -68,19 +68,20 @@ def test_a_busy_core_drops_or_queues_frames_and_a_load_keeps_it_busy() -> None:
 
 
 def test_an_energy_budget_takes_the_fastest_candidate_that_fits_it() -> None:
-    """N1 0.8 s x 7 mW = 5.6 mJ, N3 0.5 s x 9 mW = 4.5 mJ, N9 0.1 s x 40 mW = 4 mJ (made up to differ)."""
-    latency, power = {**LATENCY, "N9": 0.1}, {**POWER, "N9": 0.040}
-    assert select_by_energy(latency, power, 6e-3) == "N9"  # all fit: the fastest
-    assert select_by_energy(LATENCY, POWER, 6e-3) == "N3"  # N3 is faster than N1 and fits
-    assert select_by_energy(LATENCY, POWER, 5e-3) == "N3"
-    assert select_by_energy(latency, {**power, "N9": 0.050}, 4.6e-3) == "N3"  # N9's 5 mJ does not fit
-    assert select_by_energy({"N1": 0.8, "N3": 0.5}, {"N1": 0.005, "N3": 0.009}, 4.2e-3) == "N1"  # only N1's 4 mJ
-    assert select_by_energy(LATENCY, POWER, 1e-3) == "N3"  # none fits: the least energy
-    region = DprRegion(np.array([5e-3, 4e-3]), LATENCY, {"N1": 0.005, "N3": 0.009}, LOAD, criterion="energy")
-    s = region.run(np.array([0.0, 2.0]))  # N1 4 mJ, N3 4.5 mJ: both fit 5 mJ (the faster N3), only N1 fits 4 mJ
+    """Energies per frame made up to differ: N1 5.6 mJ (0.8 s), N3 4.5 mJ (0.5 s), N9 4 mJ (0.1 s)."""
+    latency, energy = {**LATENCY, "N9": 0.1}, {"N1": 5.6e-3, "N3": 4.5e-3, "N9": 4e-3}
+    assert select_by_energy(latency, energy, 6e-3) == "N9"  # all fit: the fastest
+    assert select_by_energy(latency, {**energy, "N9": 5e-3}, 4.6e-3) == "N3"  # N9's 5 mJ does not fit
+    assert select_by_energy(latency, {**energy, "N1": 4e-3, "N9": 5e-3}, 4.2e-3) == "N1"  # only N1 fits
+    assert select_by_energy(latency, energy, 1e-3) == "N9"  # none fits: the least energy
+    two = {"N1": 4e-3, "N3": 4.5e-3}
+    region = DprRegion(np.array([5e-3, 4e-3]), LATENCY, POWER, LOAD, criterion="energy", energy_j=two)
+    s = region.run(np.array([0.0, 2.0]))  # both fit 5 mJ (the faster N3 is taken), only N1 fits 4 mJ
     assert s.architecture == ["N3", "N1"] and s.reconfigurations == 1
     with pytest.raises(ValueError, match="unknown DPR budget"):
         DprRegion(np.zeros(1), LATENCY, POWER, LOAD, criterion="area")
+    with pytest.raises(ValueError, match="each candidate's energy"):
+        DprRegion(np.zeros(1), LATENCY, POWER, LOAD, criterion="energy", energy_j={"N1": 1.0})
 
 
 def test_the_core_switches_to_the_denied_budget_when_gnss_positions_stop() -> None:
@@ -162,6 +163,11 @@ def test_the_timing_model_takes_the_cycles_the_simulations_measured(monkeypatch:
         core.criterion == "energy" and core.budget == pytest.approx(0.012) and core.budget_denied == pytest.approx(0.02)
     )
     assert words.endswith("energy budget 12 mJ, 20 mJ without GNSS")
+    # the paper's energy per cycle with DPR x the frame's cycles (7 mW at 50 ns, 9 mW at 120 ns)
+    paper_j = {"N1": 7e-3 * (1007 * tokens + 99) * 50e-9, "N3": 9e-3 * (407 * tokens + 99) * 120e-9}
+    assert core.energy_j == pytest.approx(paper_j)
+    ours = energy.with_overrides({"timing": {"clock_ns": {"N1": 10.0, "N3": 10.0}}})
+    assert _dpr_core(ours, camera)[0].energy_j == pytest.approx(paper_j)  # whatever clock the core flies at
 
 
 def test_the_processor_stages_occupy_the_core_and_count_against_the_budget() -> None:

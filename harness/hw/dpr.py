@@ -19,7 +19,7 @@ columns is larger than its logic); neither fits in the paper's own DPR run times
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -70,15 +70,14 @@ def select_architecture(latency_s: Mapping[str, float], power_w: Mapping[str, fl
     return min(latency_s, key=lambda a: latency_s[a])
 
 
-def select_by_energy(latency_s: Mapping[str, float], power_w: Mapping[str, float], budget_j: float) -> str:
-    """``Sel_NeuronMode`` on an energy budget: of the candidates, the fastest whose classifier energy per
-    frame (``power_w`` x ``latency_s``, J) fits ``budget_j``; when none fits, the one of least energy.
-    Ties go to the candidate named first."""
-    energy = {a: power_w[a] * latency_s[a] for a in latency_s}
-    fitting = [a for a in latency_s if energy[a] <= budget_j]
+def select_by_energy(latency_s: Mapping[str, float], energy_j: Mapping[str, float], budget_j: float) -> str:
+    """``Sel_NeuronMode`` on an energy budget: of the candidates (the keys of ``latency_s``, classifier
+    seconds per frame), the fastest whose classifier energy per frame (``energy_j``, J) fits ``budget_j``;
+    when none fits, the one of least energy. Ties go to the candidate named first."""
+    fitting = [a for a in latency_s if energy_j[a] <= budget_j]
     if fitting:
         return min(fitting, key=lambda a: latency_s[a])
-    return min(energy, key=lambda a: energy[a])
+    return min(latency_s, key=lambda a: energy_j[a])
 
 
 CRITERIA = ("latency", "energy")  # what a DPR budget limits: the classifier's seconds or its joules per frame
@@ -104,7 +103,8 @@ class DprRegion:
     it while the region is busy, ``policy`` "drop"; "queue": it waits its turn), picks its architecture
     against the frame's ``budget[k]``: ``criterion`` "latency" (s), :func:`select_architecture` against
     the budget less ``expected_processor_s`` (the processor's seconds the policy expects,
-    :mod:`harness.hw.processor`); "energy" (J), :func:`select_by_energy`; loads it if another is held
+    :mod:`harness.hw.processor`); "energy" (J), :func:`select_by_energy` on ``energy_j`` (each
+    candidate's classifier energy per frame, J); loads it if another is held
     (``load_s[arch]`` s, during which nothing is classified); :meth:`finish` adds the frame's own processor
     seconds. The region starts with ``initial`` (default: the first frame's choice, loaded before the
     flight)."""
@@ -120,17 +120,20 @@ class DprRegion:
         initial: str | None = None,
         expected_processor_s: float = 0.0,
         criterion: str = "latency",
+        energy_j: Mapping[str, float] | None = None,
     ) -> None:
         if policy not in ("drop", "queue"):
             raise ValueError(f"unknown busy-core policy {policy!r} for a DPR core; use 'drop' or 'queue'")
         if criterion not in CRITERIA:
             raise ValueError(f"unknown DPR budget {criterion!r}; use 'latency' or 'energy'")
+        if criterion == "energy" and (energy_j is None or any(a not in energy_j for a in latency_s)):
+            raise ValueError("an energy budget needs each candidate's energy per frame")
         for arch in latency_s:
             if arch not in ARCHITECTURES or arch not in power_w or arch not in load_s:
                 raise ValueError(f"candidate {arch!r} needs a latency, a power and a load time")
         n = len(budget)
         self.budget, self.latency_s, self.power_w, self.load_s = budget, latency_s, power_w, load_s
-        self.criterion = criterion
+        self.criterion, self.energy_j = criterion, dict(energy_j or {})
         self.policy, self.loaded, self.expected_processor_s = policy, initial, expected_processor_s
         self.arrival_s, self.busy_s, self.processor_s = np.full(n, np.nan), np.zeros(n), np.zeros(n)
         self.architecture: list[str] = [""] * n
@@ -143,7 +146,7 @@ class DprRegion:
             return None
         start = max(t_s, self.free_s)
         if self.criterion == "energy":
-            choice = select_by_energy(self.latency_s, self.power_w, float(self.budget[k]))
+            choice = select_by_energy(self.latency_s, self.energy_j, float(self.budget[k]))
         else:
             choice = select_architecture(
                 self.latency_s, self.power_w, float(self.budget[k]) - self.expected_processor_s
@@ -208,6 +211,7 @@ class DprCore:
     policy: str = "drop"
     processor_s: float = 0.0
     criterion: str = "latency"
+    energy_j: dict[str, float] = field(default_factory=dict)  # classifier J per frame (the energy budget's)
 
     def region(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprRegion:
         """A :class:`DprRegion` over frames captured at ``capture_s`` (s), each with the denied budget
@@ -225,6 +229,7 @@ class DprCore:
             policy=self.policy,
             expected_processor_s=self.processor_s,
             criterion=self.criterion,
+            energy_j=self.energy_j,
         )
 
     def schedule(self, capture_s: np.ndarray, gnss_s: np.ndarray) -> DprSchedule:
