@@ -122,13 +122,20 @@ def frame_stimulus(scenario_ref: str = STIMULUS_SCENARIO, rows: int = STIMULUS_R
     return stimulus
 
 
+def _truth_table() -> np.ndarray:
+    """The shipped model's decision (512,) for each pattern index, bit-true (every core's)."""
+    from harness.vision.fixedpoint import FixedPointModel
+    from harness.vision.svr import load_model
+    from harness.vision.windows import all_patterns
+
+    return np.asarray(FixedPointModel.from_model(load_model()).classify(all_patterns()))
+
+
 def _render_stimulus(scenario_ref: str, rows: int) -> FrameStimulus:
     from harness.mission import StageClock, fly_and_render
     from harness.scenario import load_scenario
-    from harness.vision.fixedpoint import FixedPointModel
     from harness.vision.preprocess import binarise, to_gray
-    from harness.vision.svr import load_model
-    from harness.vision.windows import all_patterns, pattern_index, windows_of
+    from harness.vision.windows import pattern_index, windows_of
 
     scenario = load_scenario(scenario_ref)
     with fly_and_render(scenario, StageClock()) as sortie:
@@ -142,7 +149,7 @@ def _render_stimulus(scenario_ref: str, rows: int) -> FrameStimulus:
     indices = pattern_index(windows_of(binary)).reshape(height - 2, width - 2)
     chosen = np.unique(np.linspace(0, height - 3, rows).round().astype(int))
     codes = indices[chosen].ravel()
-    table = FixedPointModel.from_model(load_model()).classify(all_patterns())
+    table = _truth_table()
     source = (
         f"scenario {scenario.name} (hash {scenario.content_hash()}), frame {frame.index} at {frame.t_s:.1f} s, "
         f"{width} x {height}: window rows {', '.join(map(str, chosen))} of {height - 2}, {codes.size} windows"
@@ -154,8 +161,8 @@ def _render_stimulus(scenario_ref: str, rows: int) -> FrameStimulus:
 class ToggleActivity:
     """Net toggles of one netlist classifying ``windows`` windows: ``toggles`` summed over ``net_bits`` bits
     of the top module's nets (clock excluded), in ``cycles`` clock cycles from the first window taken to
-    the last result; ``load_toggles`` in the ``load_cycles`` before it (reset and the model's writes;
-    0 for a core with its model as constants, whose count starts at reset)."""
+    the last result; ``load_toggles`` in the ``load_cycles`` before it (reset, and for a loadable core the
+    model's writes)."""
 
     arch: str
     top: str
@@ -246,10 +253,6 @@ def toggle_activity(
     it: ``literal``, ``constants``) on the windows of ``stimulus`` (by default :func:`frame_stimulus`'s),
     with Verilator, the model load apart; its decisions checked against the truth table; cached beside
     the synthesis."""
-    from harness.vision.fixedpoint import FixedPointModel
-    from harness.vision.svr import load_model
-    from harness.vision.windows import all_patterns
-
     report = simulated_design(arch, literal, constants)
     stimulus = stimulus or frame_stimulus()
     if use_cache and (cached := _cached(report, stimulus.key)) is not None:
@@ -258,10 +261,10 @@ def toggle_activity(
     assert run.coverage is not None and run.load_coverage is not None
     counts, load = parse_toggle_coverage(run.coverage), parse_toggle_coverage(run.load_coverage)
     results = run.results()
-    taken = [int(line.split()[2]) for line in run.output.splitlines() if line.startswith("T ")]
+    taken = run.taken()
     if len(results) != stimulus.codes.size or not counts or not taken:
         raise SynthError(f"{arch} netlist: {len(results)} results of {stimulus.codes.size} windows, {len(counts)} nets")
-    truth = FixedPointModel.from_model(load_model()).classify(all_patterns())[stimulus.codes]
+    truth = _truth_table()[stimulus.codes]
     wrong = int(np.count_nonzero(np.array([r[1] for r in results]) != truth))
     if wrong:
         raise SynthError(f"{arch} netlist: {wrong} of the stimulus' {truth.size} decisions differ from the truth table")

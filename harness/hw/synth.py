@@ -860,6 +860,10 @@ class TestbenchRun:
         """The testbench's result lines ``R index edge acc cycle``, each as ``[index, edge, acc, cycle]``."""
         return [[int(v) for v in line.split()[1:]] for line in self.output.splitlines() if line.startswith("R ")]
 
+    def taken(self) -> list[int]:
+        """The cycle of each testbench line ``T index cycle``: when each window was taken, in order."""
+        return [int(line.split()[2]) for line in self.output.splitlines() if line.startswith("T ")]
+
 
 # The main of a toggle-coverage build (Verilator 5.006's --binary main writes no coverage file).
 _COVERAGE_MAIN = """#include <memory>
@@ -943,9 +947,8 @@ def run_testbench(
 def _simulate(report: AreaReport, chosen: str) -> NetlistCheck:
     """Compile and run the netlist testbench of ``report``'s design with ``chosen``; check what it printed."""
     run = run_testbench(report, chosen)
-    report, arch, out = run.report, run.report.arch, run.output
-    taken = [int(line.split()[2]) for line in out.splitlines() if line.startswith("T ")]
-    results = run.results()
+    report, arch = run.report, run.report.arch
+    taken, results = run.taken(), run.results()
     if len(results) != N_WINDOWS or len(taken) != N_WINDOWS:
         raise SynthError(f"{report.arch} netlist: {len(results)} results for {len(taken)} windows taken")
     done = [r[3] for r in results]
